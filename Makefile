@@ -1,0 +1,41 @@
+# The two commands of the README:
+#   make demo   set up, then run the default scenario (results in results/)
+#   make test   set up, then run the whole test suite
+# Set-up installs Debian packages when run as root (open3d needs libusb-1.0-0,
+# headless rendering needs libegl1), then every Python dependency into .venv.
+
+VENV := .venv
+PY := $(VENV)/bin/python
+STAMP := $(VENV)/.setup-stamp
+SYSTEM_PACKAGES := libusb-1.0-0 libegl1 libgl1-mesa-dri graphviz
+RESULTS := results
+
+.PHONY: setup demo test system-packages clean
+
+setup: $(STAMP)
+
+system-packages:
+	@missing=""; for p in $(SYSTEM_PACKAGES); do \
+	  dpkg -s $$p >/dev/null 2>&1 || missing="$$missing $$p"; done; \
+	if [ -n "$$missing" ]; then \
+	  if [ "$$(id -u)" = 0 ]; then \
+	    apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq $$missing; \
+	  else \
+	    echo "Please install these Debian packages first (as root):$$missing"; exit 1; \
+	  fi; \
+	fi
+
+$(STAMP): pyproject.toml | system-packages
+	test -x $(PY) || python3.11 -m venv $(VENV) || python3 -m venv $(VENV)
+	$(PY) -m pip install -q --upgrade pip
+	$(PY) -m pip install -q -e ".[test]"
+	touch $(STAMP)
+
+demo: setup
+	DRAKE_ALLOW_NETWORK=meshcat $(PY) benchmarks/rectifier.py --json $(RESULTS)/rectifier.json --plot $(RESULTS)/rectifier_fig4.png
+
+test: setup
+	DRAKE_ALLOW_NETWORK=meshcat $(PY) -m pytest -q -ra
+
+clean:
+	rm -rf $(VENV) $(RESULTS)

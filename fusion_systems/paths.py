@@ -1,0 +1,37 @@
+"""Where the project's models and the shared outside data live."""
+
+from pathlib import Path
+
+PROJECT_ROOT = Path(__file__).resolve().parent.parent
+MODELS_DIR = PROJECT_ROOT / "models"
+SCENARIOS_DIR = PROJECT_ROOT / "scenarios"
+# The outside data (YCB scans, contact triplets) sit beside the checkout in
+# CI and on the developers' machines; a user's clone may not have them.
+SHARED_DATA_DIR = PROJECT_ROOT.parent / "shared" / "data"
+
+
+def shared_data_dir() -> Path:
+    """Returns ``../shared/data`` (or ``$FUSION_SHARED_DATA``), raising a
+    clear error when it is missing."""
+    import os
+
+    path = Path(os.environ.get("FUSION_SHARED_DATA", SHARED_DATA_DIR))
+    if not path.is_dir():
+        raise FileNotFoundError(
+            f"shared data directory {path} not found; set FUSION_SHARED_DATA "
+            "to the folder holding ycb/ and multi_tactile_triplets/")
+    return path
+
+
+def ycb_mesh_path(ycb_id: str) -> Path:
+    """The textured OBJ of a YCB object, e.g. ``'003_cracker_box'``."""
+    path = shared_data_dir() / "ycb" / ycb_id / "textured.obj"
+    if not path.is_file():
+        raise FileNotFoundError(f"YCB object {ycb_id!r}: no mesh at {path}")
+    return path
+
+
+def add_package_paths(parser) -> None:
+    """Registers the ``fusion_systems`` package (``models/``) with a pydrake
+    ``Parser`` so ``package://fusion_systems/...`` URIs resolve."""
+    parser.package_map().AddPackageXml(str(MODELS_DIR / "package.xml"))
