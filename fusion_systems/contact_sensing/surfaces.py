@@ -26,7 +26,7 @@ class Sphere:
             raise ValueError(
                 f"Sphere radius must be positive, got {self.radius!r}")
         object.__setattr__(self, "center",
-                           tuple(_as_point(self.center, "Sphere center")))
+                           tuple(map(float, _as_point(self.center, "Sphere center"))))
 
 
 @dataclasses.dataclass(frozen=True)
@@ -42,6 +42,6 @@ class Ellipsoid:
         if np.any(axes <= 0):
             raise ValueError(
                 f"Ellipsoid semi_axes must be positive, got {self.semi_axes!r}")
-        object.__setattr__(self, "semi_axes", tuple(axes))
+        object.__setattr__(self, "semi_axes", tuple(map(float, axes)))
         object.__setattr__(self, "center",
-                           tuple(_as_point(self.center, "Ellipsoid center")))
+                           tuple(map(float, _as_point(self.center, "Ellipsoid center"))))
