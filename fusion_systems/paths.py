@@ -35,3 +35,29 @@ def add_package_paths(parser) -> None:
     """Registers the ``fusion_systems`` package (``models/``) with a pydrake
     ``Parser`` so ``package://fusion_systems/...`` URIs resolve."""
     parser.package_map().AddPackageXml(str(MODELS_DIR / "package.xml"))
+
+
+def make_parser(plant):
+    """A pydrake ``Parser`` for ``plant`` with the ``fusion_systems`` package
+    registered.
+
+    A Parser's default PackageMap registers Drake's remote ``drake_models``
+    package, which raises when ``DRAKE_ALLOW_NETWORK`` (as our tests set it)
+    excludes ``package_map``; that is allowed while constructing only.
+    Nothing here fetches.
+    """
+    import os
+
+    from pydrake.multibody.parsing import Parser
+
+    allowed = os.environ.get("DRAKE_ALLOW_NETWORK")
+    if allowed is not None and "package_map" not in allowed.split(":"):
+        os.environ["DRAKE_ALLOW_NETWORK"] = f"{allowed}:package_map"
+        try:
+            parser = Parser(plant)
+        finally:
+            os.environ["DRAKE_ALLOW_NETWORK"] = allowed
+    else:
+        parser = Parser(plant)
+    add_package_paths(parser)
+    return parser
