@@ -1,0 +1,359 @@
+"""Contact localisation accuracy: the hand grasps objects on the table in
+simulation; each fingertip contact that FingertipForceSensors +
+ContactLocaliser localise is compared with Drake's ContactResults.
+
+The arm is placed by inverse kinematics with the palm facing the object from
+the side (thumb opposing the three fingers across the object); the fingers
+close by ramping their PD targets until each tip feels 0.3 N, then hold at
+``q_contact + delta`` with ``delta`` tuned, per finger, until the measured
+force is near the requested grip force (the thumb's target is the sum of the
+fingers' it opposes). The statistics count the contacts whose force in
+ContactResults is at least 1 N. Point contact everywhere (tips: sphere
+r = 9.5 mm, 1e6 N/m; objects: 1e6 N/m), so each tip-object pair has one
+contact point; the penetration (F / 5e5 N/m, 10 um at 5 N) is not modelled by
+the localiser and is part of the measured error. Drake's contact point is the
+midpoint of the overlap, about half the penetration inside the tip surface.
+
+Two sensor/localiser chains run in the same simulation: an ideal sensor and
+an ATI Nano17 model (1/320 N, 1/64 N mm resolution and noise, 1 kHz).
+
+Usage:
+    python benchmarks/contact_localisation.py [--tiny] [--json PATH]
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import os
+import time
+from pathlib import Path
+
+import numpy as np
+from pydrake.math import RigidTransform, RollPitchYaw, RotationMatrix
+from pydrake.multibody.inverse_kinematics import InverseKinematics
+from pydrake.multibody.plant import (AddMultibodyPlantSceneGraph, ContactModel,
+                                     MultibodyPlant)
+from pydrake.solvers import Solve
+from pydrake.systems.analysis import Simulator
+from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.primitives import ConstantVectorSource
+
+from fusion_systems import hand, objects
+from fusion_systems.contact_sensing import FingertipSensorConfig
+from fusion_systems.systems.contact_localiser import ContactLocaliser
+from fusion_systems.systems.fingertip_sensors import FingertipForceSensors
+
+TIME_STEP = 1e-3
+CONTROL_PERIOD = 0.01
+CONTACT_FORCE = 0.3   # N: a closing finger stops here
+CLOSING_RATE = 0.8    # rad/s on every flexion joint
+MAX_CLOSING_TIME = 1.5
+TUNING_ROUNDS = 6
+TUNING_TIME = 0.15
+# Grip force per unit delta (N/rad): a first guess, tuned per finger.
+GRIP_PER_RAD = 150.0
+
+
+@dataclasses.dataclass(frozen=True)
+class Grasp:
+    """A side grasp of ``object`` standing at (0.5, 0, 0) turned by ``yaw``:
+    the palm faces +x_W at ``height``, ``gap`` in front of the object's near
+    face, ``depth`` (m) the object's half extent along x_W."""
+
+    object: str
+    yaw: float
+    depth: float
+    height: float
+    gap: float = 0.012
+    thumb_opposition: float = 0.0
+
+    def X_WO(self) -> RigidTransform:
+        return RigidTransform(RollPitchYaw(0, 0, self.yaw), [0.5, 0.0, 0.0005])
+
+    def p_WP(self) -> np.ndarray:
+        return np.array([0.5 - self.depth - self.gap, 0.0, self.height])
+
+
+GRASPS = (
+    Grasp("can", yaw=0.0, depth=objects.CAN_RADIUS, height=0.06),
+    Grasp("003_cracker_box", yaw=np.pi / 2, depth=0.082, height=0.10),
+    Grasp("010_potted_meat_can", yaw=0.0, depth=0.051, height=0.05),
+)
+FLEXION = {f: tuple(j for j in hand.FINGER_JOINTS[f] if not j.endswith("opposition"))
+           for f in hand.FINGER_NAMES}
+
+
+def arm_ik(p_WP: np.ndarray, hand_positions: dict) -> dict:
+    """Arm joint angles putting the palm frame at p_WP with R_WP = I (palm
+    normal +x_W, z_P up), hand joints fixed at ``hand_positions``."""
+    plant = MultibodyPlant(0.0)
+    model = hand.AddHandArm(plant)
+    plant.Finalize()
+    context = plant.CreateDefaultContext()
+    hand.SetHandArmPositions(plant, context, model, hand.HOME_ARM | hand_positions)
+    ik = InverseKinematics(plant, context)
+    P = plant.GetFrameByName(hand.PALM_BODY, model)
+    ik.AddPositionConstraint(P, np.zeros(3), plant.world_frame(), p_WP, p_WP)
+    ik.AddOrientationConstraint(plant.world_frame(), RotationMatrix(), P,
+                                RotationMatrix(), 1e-6)
+    q, q0 = ik.q(), plant.GetPositions(context)
+    for name in hand.HAND_JOINTS:
+        i = plant.GetJointByName(name, model).position_start()
+        ik.prog().AddBoundingBoxConstraint(q0[i], q0[i], q[i])
+    ik.prog().SetInitialGuess(q, q0)
+    result = Solve(ik.prog())
+    if not result.is_success():
+        raise RuntimeError(f"arm IK failed for the palm at {p_WP}")
+    q_sol = result.GetSolution(q)
+    return {j: float(q_sol[plant.GetJointByName(j, model).position_start()])
+            for j in hand.ARM_JOINTS}
+
+
+class GraspRun:
+    """One simulation: the hand-arm, the table, one object, and two sensor +
+    localiser chains (ideal and Nano17)."""
+
+    def __init__(self, grasp: Grasp, *, seed: int):
+        builder = DiagramBuilder()
+        plant, scene_graph = AddMultibodyPlantSceneGraph(builder, TIME_STEP)
+        plant.set_contact_model(ContactModel.kPoint)
+        self.model = hand.AddHandArm(plant)
+        objects.AddTable(plant)
+        object_instance = objects.AddObject(plant, grasp.object)
+        plant.Finalize()
+        self.plant = plant
+        self.object_body = plant.GetBodyByName(objects.OBJECT_BODY_NAME, object_instance)
+        infos = hand.fingertip_infos()
+        self.tips = [plant.GetBodyByName(i.tip_body, self.model) for i in infos]
+        self.chains = {}
+        for label, config in (("noise_free", FingertipSensorConfig.noise_free()),
+                              ("nano17", FingertipSensorConfig(seed=seed))):
+            sensors = builder.AddSystem(FingertipForceSensors(
+                plant, infos, config=config, model_instance=self.model))
+            builder.Connect(plant.get_reaction_forces_output_port(),
+                            sensors.reaction_forces_input)
+            builder.Connect(plant.get_body_poses_output_port(), sensors.body_poses_input)
+            builder.Connect(plant.get_body_spatial_accelerations_output_port(),
+                            sensors.body_spatial_accelerations_input)
+            builder.Connect(plant.get_body_spatial_velocities_output_port(),
+                            sensors.body_spatial_velocities_input)
+            localiser = builder.AddSystem(ContactLocaliser(
+                plant, infos, palm_body_name=hand.PALM_BODY, model_instance=self.model))
+            builder.Connect(sensors.wrenches_output, localiser.wrenches_input)
+            builder.Connect(plant.get_body_poses_output_port(), localiser.body_poses_input)
+            self.chains[label] = (sensors, localiser)
+        n_act = plant.num_actuated_dofs(self.model)
+        self.source = builder.AddSystem(ConstantVectorSource(np.zeros(2 * n_act)))
+        builder.Connect(self.source.get_output_port(),
+                        plant.get_desired_state_input_port(self.model))
+        self.diagram = builder.Build()
+        self.simulator = Simulator(self.diagram)
+        self.context = self.simulator.get_mutable_context()
+        self.plant_context = plant.GetMyContextFromRoot(self.context)
+
+        self.q_desired = hand.OPEN_HAND | {"thumb_opposition": grasp.thumb_opposition}
+        self.q_desired |= arm_ik(grasp.p_WP(), self.q_desired)
+        hand.SetHandArmPositions(plant, self.plant_context, self.model, self.q_desired)
+        plant.SetFreeBodyPose(self.plant_context, self.object_body, grasp.X_WO())
+        self._command()
+
+    def _command(self):
+        q = hand.positions_vector(self.plant, self.model, self.q_desired)
+        self.source.get_mutable_source_value(
+            self.source.GetMyContextFromRoot(self.context)).set_value(np.r_[q, 0 * q])
+
+    def advance(self, dt: float):
+        self.simulator.AdvanceTo(self.context.get_time() + dt)
+
+    def tip_forces(self, label="noise_free") -> np.ndarray:
+        sensors, _ = self.chains[label]
+        F = sensors.wrenches_output.Eval(sensors.GetMyContextFromRoot(self.context))
+        return np.linalg.norm(np.reshape(F, (-1, 6))[:, 3:], axis=1)
+
+    def joint_angle(self, name: str) -> float:
+        return self.plant.GetJointByName(name, self.model).get_angle(self.plant_context)
+
+    def close_and_grip(self, grip_force: float) -> dict:
+        """Closes every finger until contact, then tunes its hold offset."""
+        self.advance(0.1)
+        contact_q, delta = {}, {}
+        t_end = self.context.get_time() + MAX_CLOSING_TIME
+        while len(contact_q) < len(hand.FINGER_NAMES) and self.context.get_time() < t_end:
+            forces = self.tip_forces()
+            for finger, force in zip(hand.FINGER_NAMES, forces):
+                if finger in contact_q:
+                    continue
+                if force > CONTACT_FORCE:
+                    contact_q[finger] = {j: self.joint_angle(j) for j in FLEXION[finger]}
+                    delta[finger] = grip_force / GRIP_PER_RAD * (3 if finger == "thumb" else 1)
+                    self._hold(finger, contact_q, delta)
+                else:
+                    for j in FLEXION[finger]:
+                        self.q_desired[j] += CLOSING_RATE * CONTROL_PERIOD
+            self._command()
+            self.advance(CONTROL_PERIOD)
+        # The thumb balances the fingers it opposes: its target is their sum.
+        targets = {f: grip_force for f in contact_q}
+        if "thumb" in targets:
+            targets["thumb"] = grip_force * max(len(contact_q) - 1, 1)
+        for _ in range(TUNING_ROUNDS):
+            self.advance(TUNING_TIME)
+            forces = dict(zip(hand.FINGER_NAMES, self.tip_forces()))
+            for finger in contact_q:
+                ratio = targets[finger] / max(forces[finger], 0.05)
+                delta[finger] *= float(np.clip(ratio, 0.6, 1.6))
+                self._hold(finger, contact_q, delta)
+            self._command()
+        self.advance(TUNING_TIME)
+        return delta
+
+    def _hold(self, finger, contact_q, delta):
+        for j in FLEXION[finger]:
+            self.q_desired[j] = contact_q[finger][j] + delta[finger]
+
+    def ground_truth(self) -> dict:
+        """Per tip touching only the object, in one point pair: (p_WC, force
+        on the tip in W)."""
+        results = self.plant.get_contact_results_output_port().Eval(self.plant_context)
+        tip_index = {int(b.index()): i for i, b in enumerate(self.tips)}
+        obj = int(self.object_body.index())
+        pairs, other = {}, set()
+        for k in range(results.num_point_pair_contacts()):
+            info = results.point_pair_contact_info(k)
+            a, b = int(info.bodyA_index()), int(info.bodyB_index())
+            for tip, partner, sign in ((a, b, -1.0), (b, a, 1.0)):
+                if tip not in tip_index:
+                    continue
+                # contact_force() is the force on body B.
+                entry = (np.array(info.contact_point()), sign * np.array(info.contact_force()))
+                if partner == obj and tip_index[tip] not in pairs:
+                    pairs[tip_index[tip]] = entry
+                else:
+                    other.add(tip_index[tip])
+        return {i: v for i, v in pairs.items() if i not in other}
+
+    def localised(self, label: str):
+        _, localiser = self.chains[label]
+        ctx = localiser.GetMyContextFromRoot(self.context)
+        return (np.reshape(localiser.p_WC_output.Eval(ctx), (-1, 3)),
+                np.asarray(localiser.valid_output.Eval(ctx)) > 0.5)
+
+
+def run_grasp(grasp: Grasp, grip_force: float, *, samples: int, seed: int) -> dict:
+    run = GraspRun(grasp, seed=seed)
+    delta = run.close_and_grip(grip_force)
+    records = []
+    for _ in range(samples):
+        # Sample just after the localisers' 100 Hz update.
+        t = run.context.get_time()
+        run.advance(np.ceil(t / 0.01 + 1e-9) * 0.01 + 5e-4 - t)
+        truth = run.ground_truth()
+        sensed = {label: run.localised(label) for label in run.chains}
+        sensor_f = {}
+        for label, (sensors, _) in run.chains.items():
+            F = sensors.wrenches_output.Eval(sensors.GetMyContextFromRoot(run.context))
+            sensor_f[label] = np.reshape(F, (-1, 6))[:, 3:]
+        sensors, _ = run.chains["noise_free"]
+        X_WS = [run.plant.EvalBodyPoseInWorld(run.plant_context, tip.body) @ tip.X_TS
+                for tip in sensors.fingertips]
+        for i, (p_WC, f_W) in truth.items():
+            record = {"finger": hand.FINGER_NAMES[i], "force_N": float(np.linalg.norm(f_W))}
+            for label, (p, valid) in sensed.items():
+                record[f"{label}_valid"] = bool(valid[i])
+                record[f"{label}_error_mm"] = (float(np.linalg.norm(p[i] - p_WC) * 1e3)
+                                               if valid[i] else None)
+            record["force_error_N"] = float(np.linalg.norm(
+                X_WS[i].rotation() @ sensor_f["noise_free"][i] - f_W))
+            records.append(record)
+    q_arm = {j: round(run.q_desired[j], 4) for j in hand.ARM_JOINTS}
+    X_WO = run.plant.EvalBodyPoseInWorld(run.plant_context, run.object_body)
+    forces = {}
+    for r in records:
+        forces.setdefault(r["finger"], []).append(r["force_N"])
+    return {
+        "object": grasp.object, "grip_target_N": grip_force,
+        "palm_p_W": grasp.p_WP().round(4).tolist(), "arm_joints": q_arm,
+        "object_yaw": grasp.yaw, "hold_offsets_rad": {f: round(d, 4) for f, d in delta.items()},
+        "mean_force_N": {f: round(float(np.mean(v)), 3) for f, v in forces.items()},
+        "object_moved_mm": float(np.linalg.norm(
+            X_WO.translation() - grasp.X_WO().translation()) * 1e3),
+        "records": records,
+    }
+
+
+def summarise(records: list[dict], label: str, *, min_force: float) -> dict:
+    errors = np.array([r[f"{label}_error_mm"] for r in records
+                       if r["force_N"] >= min_force and r[f"{label}_valid"]])
+    missed = sum(1 for r in records if r["force_N"] >= min_force and not r[f"{label}_valid"])
+    if len(errors) == 0:
+        return {"rms_error_mm": None, "max_error_mm": None, "contacts": 0, "missed": missed}
+    return {"rms_error_mm": float(np.sqrt(np.mean(errors**2))),
+            "max_error_mm": float(errors.max()),
+            "median_error_mm": float(np.median(errors)),
+            "contacts": int(len(errors)), "missed": int(missed)}
+
+
+def main(argv=None) -> dict:
+    os.environ.setdefault("DRAKE_ALLOW_NETWORK", "meshcat")
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("--tiny", action="store_true",
+                        help="one grasp of the can at one grip force, few samples")
+    parser.add_argument("--json", type=Path, help="write the results here")
+    parser.add_argument("--samples", type=int, default=None,
+                        help="localiser samples per grasp (default 20, tiny 3)")
+    parser.add_argument("--seed", type=int, default=0)
+    args = parser.parse_args(argv)
+
+    grasps = GRASPS[:1] if args.tiny else GRASPS
+    grip_forces = (3.0,) if args.tiny else (1.5, 3.0, 5.0)
+    samples = args.samples or (3 if args.tiny else 20)
+    results = []
+    start = time.time()
+    print(f"{'object':22s} {'target N':>8s} {'forces N':>26s} "
+          f"{'ideal rms mm':>12s} {'nano17 rms mm':>13s} {'nano17 max':>10s}")
+    for grasp in grasps:
+        for k, grip in enumerate(grip_forces):
+            result = run_grasp(grasp, grip, samples=samples, seed=args.seed + k)
+            results.append(result)
+            ideal = summarise(result["records"], "noise_free", min_force=1.0)
+            nano = summarise(result["records"], "nano17", min_force=1.0)
+            forces = " ".join(f"{v:.2f}" for v in result["mean_force_N"].values())
+
+            def fmt(value):
+                return f"{value:.3f}" if value is not None else "-"
+
+            print(f"{grasp.object:22s} {grip:8.1f} {forces:>26s} "
+                  f"{fmt(ideal['rms_error_mm']):>12s} {fmt(nano['rms_error_mm']):>13s} "
+                  f"{fmt(nano['max_error_mm']):>10s}")
+    records = [r for result in results for r in result["records"]]
+    summary = {
+        "noise_free": summarise(records, "noise_free", min_force=1.0),
+        "nano17": summarise(records, "nano17", min_force=1.0),
+        # Every compared contact down to the localiser's 0.2 N threshold.
+        "all_contacts_above_0.2N": {label: summarise(records, label, min_force=0.2)
+                                    for label in ("noise_free", "nano17")},
+        "grip_forces_N": list(grip_forces),
+        "measured_forces_N": {stat: round(float(fn([r["force_N"] for r in records])), 3)
+                              for stat, fn in (("min", np.min), ("median", np.median),
+                                               ("max", np.max))} if records else {},
+        "grasps": [{k: v for k, v in r.items() if k != "records"} for r in results],
+        "comparison": "noise_free/nano17: contacts with a ground-truth force >= 1 N; "
+                      "error = |p_WC (localiser) - ContactResults contact_point|; "
+                      "grip_forces_N are the per-finger targets (the thumb's is "
+                      "their sum), measured_forces_N the contacts' forces",
+        "max_force_error_N": float(max((r["force_error_N"] for r in records), default=0.0)),
+        "wall_time_s": round(time.time() - start, 1),
+    }
+    print(f"noise free: {summary['noise_free']}")
+    print(f"nano17:     {summary['nano17']}")
+    print(f"sensor force vs ContactResults, max |error|: {summary['max_force_error_N']:.2e} N")
+    if args.json:
+        args.json.parent.mkdir(parents=True, exist_ok=True)
+        args.json.write_text(json.dumps(summary, indent=2))
+    return summary
+
+
+if __name__ == "__main__":
+    main()
