@@ -1,0 +1,512 @@
+"""Object recognition and 6D pose from one RGB-D frame (paper Section III-A-2).
+
+``recognise`` runs these stages, each reported in ``RecognitionResult``:
+
+0. region of interest: the table, the dominant plane of the depth image
+   (Open3D ``segment_plane``), is cut away so that SIFT runs only on what
+   stands on it (the checkerboard lies on it and is ignored), on the crop
+   around that region, enlarged 2x when it is small (``detect_features``);
+1. SIFT features (``features.extract_sift``) matched against every stored
+   model with Lowe's ratio test; the second neighbour of the test is the
+   nearest one that belongs to another 3D point of the model, because a
+   model merged from several views holds the same point more than once;
+2. each model with enough matches: RANSAC (Open3D, on 3D-3D
+   correspondences: the image keypoints lifted with depth against the
+   model keypoints in O); the model with the most inliers is recognised;
+3. iterative least squares (``scipy.optimize.least_squares``) on eq. (1),
+   the 3D reprojection error ``sum_i |X_CO F_i - C_i(x, y, z)|^2`` of the
+   inliers, robustified (soft L1);
+4. optionally point-to-plane ICP (Open3D) of the object's depth points onto
+   the model surface, kept only if it stays close to the feature pose (so
+   that it cannot drift far about an axis of symmetry, which the features
+   fix);
+5. verification: where the depth image sees the model's surface at the
+   final pose, it must agree with it (``depth_consistency``; occluders in
+   front are allowed), which rejects the rare RANSAC pose built on a
+   handful of coincidental matches.
+
+The pose goes into W through the calibrated camera pose: ``X_WO = X_WC X_CO``.
+"""
+
+from __future__ import annotations
+
+import collections
+import dataclasses
+import functools
+import time
+
+import cv2
+import numpy as np
+import open3d as o3d
+from pydrake.math import RigidTransform, RotationMatrix
+from scipy.optimize import least_squares
+
+from fusion_systems.model_store.record import ObjectModel
+from fusion_systems.vision.camera import CameraIntrinsics, backproject, depth_to_points
+from fusion_systems.vision.features import extract_sift
+
+STATUS_OK = "ok"
+
+
+@dataclasses.dataclass(frozen=True)
+class RecognitionOptions:
+    """Tuning of ``recognise`` (lengths in metres).
+
+    Attributes:
+        ratio: Lowe's ratio test threshold.
+        distinct_point_distance: model keypoints nearer than this are the
+            same 3D point for the ratio test.
+        min_matches: fewer ratio-test matches with the best model: failure.
+        min_inliers: fewer RANSAC inliers: failure.
+        ransac_threshold: inlier distance of RANSAC.
+        ransac_iterations: RANSAC hypotheses per model.
+        plane_threshold: inlier distance of the table plane.
+        above_plane: pixels at least this far above the table are searched.
+        icp: whether to refine with point-to-plane ICP (in the benchmark it
+            brings the median translation error from about 1 mm to 0.3 mm;
+            ``icp_max_change`` bounds how far it may turn the symmetric can
+            about its axis, which only the texture fixes).
+        icp_threshold: ICP correspondence distance.
+        icp_max_change: ICP's result is dropped if it moves the pose more
+            than (metres, radians) from the least-squares pose.
+        min_depth_fitness: a pose whose ``depth_consistency`` is below this
+            fails ("inconsistent with depth").
+        depth_tolerance: depth agreement tolerance of that check.
+        upsample_below: see ``detect_features``.
+        seed: seed of Open3D's RANSAC.
+    """
+
+    ratio: float = 0.85
+    distinct_point_distance: float = 0.01
+    min_matches: int = 6
+    min_inliers: int = 6
+    ransac_threshold: float = 0.008
+    ransac_iterations: int = 1000
+    plane_threshold: float = 0.006
+    above_plane: float = 0.008
+    icp: bool = True
+    icp_threshold: float = 0.008
+    icp_max_change: tuple[float, float] = (0.01, np.radians(5.0))
+    min_depth_fitness: float = 0.8
+    upsample_below: int = 200
+    depth_tolerance: float = 0.008
+    seed: int = 0
+
+
+@dataclasses.dataclass(frozen=True)
+class RecognitionResult:
+    """What ``recognise`` found.
+
+    Attributes:
+        status: ``"ok"`` or why it failed (``"no depth"``, ``"no features"``,
+            ``"too few matches"``, ``"too few inliers"``,
+            ``"inconsistent with depth"``).
+        model_name: the recognised model ("" on failure before a choice).
+        X_CO, X_WO: the model frame's pose in the camera and in W (None on
+            failure).
+        translation_W: p_WO (3,), nan on failure.
+        quaternion_wxyz: unit quaternion of R_WO (w, x, y, z), nan on failure.
+        confidence: the number of RANSAC inliers of the chosen model.
+        n_features: SIFT features in the region of interest.
+        matches: ratio-test matches per model.
+        inliers: RANSAC inliers per model.
+        ransac_rms_m, lsq_rms_m: RMS 3D error of the inliers after RANSAC and
+            after least squares; icp_rms_m and icp_fitness: Open3D's ICP
+            inlier RMSE and fitness (nan if not run); icp_used: whether the
+            ICP pose was kept.
+        depth_fitness: ``depth_consistency`` of the final pose: the fraction
+            of the model's visible, unoccluded points that the depth confirms.
+        times_s: wall time of each stage.
+    """
+
+    status: str
+    model_name: str = ""
+    X_CO: RigidTransform | None = None
+    X_WO: RigidTransform | None = None
+    translation_W: np.ndarray = dataclasses.field(
+        default_factory=lambda: np.full(3, np.nan))
+    quaternion_wxyz: np.ndarray = dataclasses.field(
+        default_factory=lambda: np.full(4, np.nan))
+    confidence: float = 0.0
+    n_features: int = 0
+    matches: dict = dataclasses.field(default_factory=dict)
+    inliers: dict = dataclasses.field(default_factory=dict)
+    ransac_rms_m: float = float("nan")
+    lsq_rms_m: float = float("nan")
+    icp_rms_m: float = float("nan")
+    icp_fitness: float = float("nan")
+    icp_used: bool = False
+    depth_fitness: float = float("nan")
+    times_s: dict = dataclasses.field(default_factory=dict)
+
+    @property
+    def success(self) -> bool:
+        return self.status == STATUS_OK
+
+
+@functools.lru_cache(maxsize=8)
+def _pixel_rays(intrinsics: CameraIntrinsics) -> np.ndarray:
+    """(H, W, 3) ray of each pixel, p_C = z * ray."""
+    v, u = np.mgrid[0:intrinsics.height, 0:intrinsics.width]
+    return np.stack([(u - intrinsics.cx) / intrinsics.fx,
+                     (v - intrinsics.cy) / intrinsics.fy,
+                     np.ones(u.shape)], axis=-1)
+
+
+def table_free_mask(depth: np.ndarray, intrinsics: CameraIntrinsics, *,
+                    plane_threshold: float = 0.006, above_plane: float = 0.008,
+                    seed: int = 0) -> np.ndarray:
+    """(H, W) bool: pixels with depth standing above the dominant plane."""
+    z = np.asarray(depth, float)
+    valid = np.isfinite(z) & (z > 0)
+    rays = _pixel_rays(intrinsics)
+    # Every sixth pixel in each direction is plenty for the plane.
+    sub = valid[::6, ::6]
+    points = z[::6, ::6][sub][:, None] * rays[::6, ::6][sub]
+    if len(points) < 100:
+        return valid
+    cloud = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(points))
+    o3d.utility.random.seed(seed)
+    plane, _ = cloud.segment_plane(plane_threshold, 3, 200)
+    n, d = np.asarray(plane[:3]), float(plane[3])
+    if d < 0:  # orient the normal towards the camera (origin of C)
+        n, d = -n, -d
+    with np.errstate(invalid="ignore"):
+        height = np.where(valid, z, 0.0) * (rays @ n) + d
+    return valid & (height > above_plane)
+
+
+def detect_features(rgb: np.ndarray, mask: np.ndarray, *,
+                    upsample_below: int = 200, margin: int = 8
+                    ) -> tuple[np.ndarray, np.ndarray]:
+    """SIFT features inside ``mask``, computed on the crop around it.
+
+    A crop smaller than ``upsample_below`` pixels on its longer side is
+    enlarged 2x first: a small object (the tuna can is about 90 x 70 pixels)
+    then gives several times more features.
+
+    Returns:
+        ``(keypoints_px, descriptors)`` in full-image pixel coordinates.
+    """
+    rows, cols = np.nonzero(mask)
+    if len(rows) == 0:
+        return np.zeros((0, 2), np.float32), np.zeros((0, 128), np.float32)
+    top, left = max(rows.min() - margin, 0), max(cols.min() - margin, 0)
+    bottom, right = rows.max() + margin + 1, cols.max() + margin + 1
+    crop = np.ascontiguousarray(rgb[top:bottom, left:right, :3])
+    crop_mask = (np.asarray(mask[top:bottom, left:right]) != 0).astype(np.uint8)
+    scale = 2 if max(crop.shape[:2]) < upsample_below else 1
+    if scale > 1:
+        crop = cv2.resize(crop, None, fx=scale, fy=scale,
+                          interpolation=cv2.INTER_LINEAR)
+        crop_mask = cv2.resize(crop_mask, None, fx=scale, fy=scale,
+                               interpolation=cv2.INTER_NEAREST)
+    uv, descriptors = extract_sift(crop, crop_mask)
+    # Pixel centres: x_crop = (x_scaled + 0.5) / scale - 0.5.
+    uv = (uv + 0.5) / scale - 0.5 + np.array([left, top], np.float32)
+    return uv.astype(np.float32), descriptors
+
+
+class _ModelIndex:
+    """A FLANN k-d forest over the descriptors of all the models, with each
+    descriptor's model and 3D point."""
+
+    def __init__(self, models: list[ObjectModel]):
+        self.models = list(models)  # holding them keeps their ids unique
+        self.owner = np.concatenate(
+            [np.full(len(m.descriptors), i) for i, m in enumerate(models)])
+        self.keypoints_O = np.concatenate(
+            [np.asarray(m.keypoints_O, float).reshape(-1, 3) for m in models])
+        self.first = np.cumsum([0] + [len(m.descriptors) for m in models])
+        self.matcher = cv2.FlannBasedMatcher(dict(algorithm=1, trees=4),
+                                             dict(checks=64))
+        descriptors = np.concatenate(
+            [np.asarray(m.descriptors, np.float32).reshape(-1, 128) for m in models])
+        self.size = len(descriptors)
+        if self.size:
+            self.matcher.add([descriptors])
+            self.matcher.train()
+
+
+_INDEXES: "collections.OrderedDict[tuple, _ModelIndex]" = collections.OrderedDict()
+
+
+def _model_index(models: list[ObjectModel]) -> _ModelIndex:
+    """The index of these models, built once per list of models (FLANN is
+    about 4x faster than brute force on a few thousand descriptors)."""
+    key = tuple(id(m) for m in models)
+    index = _INDEXES.get(key)
+    if index is None or any(a is not b for a, b in zip(index.models, models)):
+        index = _ModelIndex(models)
+        _INDEXES[key] = index
+        while len(_INDEXES) > 8:
+            _INDEXES.popitem(last=False)
+    return index
+
+
+def _ratio_matches(query: np.ndarray, models: list[ObjectModel],
+                   options: RecognitionOptions) -> dict[str, np.ndarray]:
+    """Per model, (M, 2) index pairs (query, model keypoint) passing Lowe's
+    ratio test against all the models' keypoints at once: the second
+    neighbour is the nearest one of another 3D point (of this or of another
+    model), so a feature common to two objects is ambiguous, as in Lowe's
+    database matching."""
+    index = _model_index(models)
+    empty = np.zeros((0, 2), int)
+    result = {m.name: empty for m in models}
+    if index.size < 2 or len(query) == 0:
+        return result
+    k = min(4, index.size)
+    knn = [m for m in index.matcher.knnMatch(query, k=k) if len(m) == k]
+    if not knn:
+        return result
+    train = np.array([[m.trainIdx for m in ms] for ms in knn])
+    distance = np.array([[m.distance for m in ms] for ms in knn])
+    p = index.keypoints_O[train]
+    owner = index.owner[train]
+    distinct = ((np.linalg.norm(p - p[:, :1], axis=2)
+                 > options.distinct_point_distance) | (owner != owner[:, :1]))
+    # No other 3D point among the k neighbours: accept.
+    has_second = distinct.any(axis=1)
+    second = distance[np.arange(len(knn)), np.argmax(distinct, axis=1)]
+    keep = ~has_second | (distance[:, 0] < options.ratio * second)
+    query_index = np.array([ms[0].queryIdx for ms in knn])[keep]
+    best, best_owner = train[keep, 0], owner[keep, 0]
+    for i, model in enumerate(models):
+        mine = best_owner == i
+        result[model.name] = np.column_stack(
+            [query_index[mine], best[mine] - index.first[i]])
+    return result
+
+
+def _cloud(points: np.ndarray, normals: np.ndarray | None = None):
+    cloud = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(
+        np.ascontiguousarray(points, float)))
+    if normals is not None:
+        cloud.normals = o3d.utility.Vector3dVector(
+            np.ascontiguousarray(normals, float))
+    return cloud
+
+
+def _ransac(p_O: np.ndarray, p_C: np.ndarray, options: RecognitionOptions):
+    """Open3D RANSAC on given correspondences: (X_CO 4x4, inlier indices)."""
+    index = np.arange(len(p_O))
+    o3d.utility.random.seed(options.seed)
+    result = o3d.pipelines.registration.registration_ransac_based_on_correspondence(
+        _cloud(p_O), _cloud(p_C),
+        o3d.utility.Vector2iVector(np.column_stack([index, index])),
+        options.ransac_threshold,
+        o3d.pipelines.registration.TransformationEstimationPointToPoint(False),
+        3, [],
+        o3d.pipelines.registration.RANSACConvergenceCriteria(
+            options.ransac_iterations, 0.999))
+    T = np.asarray(result.transformation)
+    residual = np.linalg.norm(p_O @ T[:3, :3].T + T[:3, 3] - p_C, axis=1)
+    return T, np.flatnonzero(residual < options.ransac_threshold)
+
+
+def _rms(T: np.ndarray, p_O: np.ndarray, p_C: np.ndarray) -> float:
+    r = p_O @ T[:3, :3].T + T[:3, 3] - p_C
+    return float(np.sqrt(np.mean(np.sum(r ** 2, axis=1))))
+
+
+def _least_squares(T0: np.ndarray, p_O: np.ndarray, p_C: np.ndarray) -> np.ndarray:
+    """Minimises eq. (1) over the pose, from T0; returns the 4x4 X_CO."""
+    R0 = T0[:3, :3]
+
+    def pose(x):
+        dR, _ = cv2.Rodrigues(x[:3])
+        return dR @ R0, x[3:]
+
+    def residuals(x):
+        R, t = pose(x)
+        return (p_O @ R.T + t - p_C).ravel()
+
+    x0 = np.concatenate([np.zeros(3), T0[:3, 3]])
+    solution = least_squares(residuals, x0, loss="soft_l1", f_scale=0.003)
+    R, t = pose(solution.x)
+    T = np.eye(4)
+    T[:3, :3], T[:3, 3] = R, t
+    return T
+
+
+def _icp(T_CO: np.ndarray, model: ObjectModel, depth: np.ndarray,
+         mask: np.ndarray, intrinsics: CameraIntrinsics,
+         options: RecognitionOptions):
+    """Point-to-plane ICP of the scene points near the object onto the
+    model: (X_CO 4x4 or None, inlier RMSE, fitness)."""
+    points_C = depth_to_points(depth, intrinsics, mask)
+    centre_O = 0.5 * (model.points_O.min(0) + model.points_O.max(0))
+    radius = np.max(np.linalg.norm(model.points_O - centre_O, axis=1))
+    centre_C = T_CO[:3, :3] @ centre_O + T_CO[:3, 3]
+    near = np.linalg.norm(points_C - centre_C, axis=1) < radius + options.icp_threshold
+    if near.sum() < 50:
+        return None, float("nan"), float("nan")
+    scene = _cloud(points_C[near]).voxel_down_sample(0.003)
+    target = _cloud(model.points_O, model.normals_O)
+    result = o3d.pipelines.registration.registration_icp(
+        scene, target, options.icp_threshold, np.linalg.inv(T_CO),
+        o3d.pipelines.registration.TransformationEstimationPointToPlane(),
+        o3d.pipelines.registration.ICPConvergenceCriteria(max_iteration=30))
+    return (np.linalg.inv(np.asarray(result.transformation)),
+            float(result.inlier_rmse), float(result.fitness))
+
+
+def depth_consistency(T_CO: np.ndarray, model: ObjectModel, depth: np.ndarray,
+                      intrinsics: CameraIntrinsics, *, tolerance: float = 0.008,
+                      max_points: int = 4000) -> float:
+    """How well a pose agrees with the depth image, occlusion-aware.
+
+    The model's surface points facing the camera are projected into the
+    depth image.  Where the measured depth is within ``tolerance`` of the
+    predicted one the point agrees; where it is farther, the camera sees
+    through the object's supposed place and the point disagrees; where it
+    is nearer, something occludes it, which says nothing.
+
+    Returns:
+        agreeing / (agreeing + disagreeing), 0 when no point can be checked.
+    """
+    step = max(1, len(model.points_O) // max_points)
+    p_C = model.points_O[::step] @ T_CO[:3, :3].T + T_CO[:3, 3]
+    n_C = model.normals_O[::step] @ T_CO[:3, :3].T
+    facing = (np.sum(n_C * p_C, axis=1) < 0) & (p_C[:, 2] > 0)
+    p_C = p_C[facing]
+    u = np.rint(p_C[:, 0] / p_C[:, 2] * intrinsics.fx + intrinsics.cx).astype(int)
+    v = np.rint(p_C[:, 1] / p_C[:, 2] * intrinsics.fy + intrinsics.cy).astype(int)
+    inside = (u >= 0) & (u < intrinsics.width) & (v >= 0) & (v < intrinsics.height)
+    z = depth[v[inside], u[inside]]
+    z_model = p_C[inside, 2]
+    known = np.isfinite(z) & (z > 0)
+    agree = known & (np.abs(z - z_model) < tolerance)
+    disagree = known & (z > z_model + tolerance)
+    total = agree.sum() + disagree.sum()
+    return float(agree.sum() / total) if total else 0.0
+
+
+def _validate(rgb, depth, intrinsics):
+    rgb = np.asarray(rgb)
+    if rgb.ndim != 3 or rgb.shape[2] not in (3, 4) or rgb.dtype != np.uint8:
+        raise ValueError(f"rgb must be (H, W, 3|4) uint8, got {rgb.dtype} {rgb.shape}")
+    depth = np.asarray(depth, float)
+    if depth.ndim == 3 and depth.shape[2] == 1:
+        depth = depth[:, :, 0]
+    shape = (intrinsics.height, intrinsics.width)
+    if rgb.shape[:2] != shape or depth.shape != shape:
+        raise ValueError(f"rgb {rgb.shape[:2]} and depth {depth.shape} must "
+                         f"match the intrinsics' {shape}")
+    return rgb, depth
+
+
+def recognise(rgb: np.ndarray, depth: np.ndarray, intrinsics: CameraIntrinsics,
+              models: list[ObjectModel], *, X_WC: RigidTransform,
+              options: RecognitionOptions | None = None) -> RecognitionResult:
+    """Recognises the object in an RGB-D frame and estimates its pose.
+
+    Args:
+        rgb: (H, W, 3|4) uint8 colour image.
+        depth: (H, W) depth in metres registered to ``rgb``.
+        intrinsics: the camera.
+        models: the candidate models (for example the whole database).
+        X_WC: the camera's calibrated pose in W.
+        options: tuning; defaults if None.
+
+    Returns:
+        The ``RecognitionResult``; on failure its ``status`` says why.
+
+    Raises:
+        ValueError: on malformed images, or an empty model list or one
+            with repeated names.
+    """
+    options = RecognitionOptions() if options is None else options
+    rgb, depth = _validate(rgb, depth, intrinsics)
+    if not models or not all(isinstance(m, ObjectModel) for m in models):
+        raise ValueError("models must be a non-empty list of ObjectModel")
+    names = [m.name for m in models]
+    if len(set(names)) != len(names):
+        raise ValueError(f"models must have distinct names, got {names}")
+    times = {}
+    start = time.perf_counter()
+    mask = table_free_mask(depth, intrinsics, plane_threshold=options.plane_threshold,
+                           above_plane=options.above_plane, seed=options.seed)
+    times["roi"] = time.perf_counter() - start
+    if not mask.any():
+        return RecognitionResult(status="no depth", times_s=times)
+
+    start = time.perf_counter()
+    uv, descriptors = detect_features(rgb, mask,
+                                      upsample_below=options.upsample_below)
+    p_CK = backproject(depth, intrinsics, uv)
+    lifted = np.isfinite(p_CK).all(axis=1)
+    uv, descriptors, p_CK = uv[lifted], descriptors[lifted], p_CK[lifted]
+    times["sift"] = time.perf_counter() - start
+    if len(descriptors) < options.min_matches:
+        return RecognitionResult(status="no features", n_features=len(descriptors),
+                                 times_s=times)
+
+    start = time.perf_counter()
+    pairs = _ratio_matches(descriptors, models, options)
+    matches = {name: len(p) for name, p in pairs.items()}
+    times["matching"] = time.perf_counter() - start
+
+    start = time.perf_counter()
+    best = None
+    inliers = {}
+    # Most matches first; a model with no more matches than the best
+    # inlier count so far cannot win.
+    for model in sorted(models, key=lambda m: -matches[m.name]):
+        pair = pairs[model.name]
+        if len(pair) < max(options.min_matches, 3) or (
+                best is not None and len(pair) <= len(best[2])):
+            continue
+        p_O, p_C = model.keypoints_O[pair[:, 1]], p_CK[pair[:, 0]]
+        T, inlier = _ransac(p_O, p_C, options)
+        inliers[model.name] = len(inlier)
+        if best is None or len(inlier) > len(best[2]):
+            best = (model, T, inlier, p_O, p_C)
+    times["ransac"] = time.perf_counter() - start
+    common = dict(n_features=len(descriptors), matches=matches, inliers=inliers,
+                  times_s=times)
+    if best is None:
+        return RecognitionResult(status="too few matches", **common)
+    model, T, inlier, p_O, p_C = best
+    if len(inlier) < options.min_inliers:
+        return RecognitionResult(status="too few inliers", model_name=model.name,
+                                 confidence=float(len(inlier)), **common)
+    p_O, p_C = p_O[inlier], p_C[inlier]
+    ransac_rms = _rms(T, p_O, p_C)
+
+    start = time.perf_counter()
+    T = _least_squares(T, p_O, p_C)
+    lsq_rms = _rms(T, p_O, p_C)
+    times["least_squares"] = time.perf_counter() - start
+
+    icp_rms = icp_fitness = float("nan")
+    icp_used = False
+    if options.icp:
+        start = time.perf_counter()
+        T_icp, icp_rms, icp_fitness = _icp(T, model, depth, mask, intrinsics, options)
+        if T_icp is not None:
+            change = RigidTransform(np.linalg.inv(T) @ T_icp)
+            if (np.linalg.norm(change.translation()) < options.icp_max_change[0]
+                    and change.rotation().ToAngleAxis().angle()
+                    < options.icp_max_change[1]):
+                T, icp_used = T_icp, True
+        times["icp"] = time.perf_counter() - start
+    start = time.perf_counter()
+    depth_fitness = depth_consistency(T, model, depth, intrinsics,
+                                      tolerance=options.depth_tolerance)
+    times["verification"] = time.perf_counter() - start
+    stages = dict(confidence=float(len(inlier)), ransac_rms_m=ransac_rms,
+                  lsq_rms_m=lsq_rms, icp_rms_m=icp_rms, icp_fitness=icp_fitness,
+                  icp_used=icp_used, depth_fitness=depth_fitness)
+    if depth_fitness < options.min_depth_fitness:
+        return RecognitionResult(status="inconsistent with depth",
+                                 model_name=model.name, **stages, **common)
+
+    X_CO = RigidTransform(RotationMatrix(T[:3, :3]), T[:3, 3])
+    X_WO = X_WC @ X_CO
+    return RecognitionResult(
+        status=STATUS_OK, model_name=model.name, X_CO=X_CO, X_WO=X_WO,
+        translation_W=X_WO.translation().copy(),
+        quaternion_wxyz=X_WO.rotation().ToQuaternion().wxyz(),
+        **stages, **common)

@@ -1,0 +1,85 @@
+import numpy as np
+import pytest
+from pydrake.math import RigidTransform, RollPitchYaw
+
+from conftest import needs_shared_data
+from fusion_systems.vision.depth_noise import add_depth_noise
+from fusion_systems.vision.recognition import recognise
+from fusion_systems.vision.reference_model import build_reference_model
+from fusion_systems.vision.scene import render_scene
+
+X_WO_CAN = RigidTransform(RollPitchYaw(0.0, 0.0, 0.4), [0.51, 0.02, 0.0])
+
+
+@pytest.fixture(scope="module")
+def can_model():
+    return build_reference_model("can")
+
+
+@pytest.fixture(scope="module")
+def can_view():
+    return render_scene([("can", X_WO_CAN)])
+
+
+def test_reference_model_keypoints_lie_on_the_can(can_model):
+    assert len(can_model.descriptors) == len(can_model.keypoints_O) > 100
+    radius = np.linalg.norm(can_model.keypoints_O[:, :2], axis=1)
+    on_side = can_model.keypoints_O[:, 2] < 0.11
+    np.testing.assert_allclose(radius[on_side], 0.033, atol=0.004)
+    h, w = can_model.colour_view.shape[:2]
+    assert np.all((can_model.keypoints_px >= 0)
+                  & (can_model.keypoints_px < [w, h]))
+
+
+def test_can_is_recognised_and_posed(can_model, can_view):
+    view = can_view
+    depth = add_depth_noise(view.depth, focal_length=view.intrinsics.fx, rng=0)
+    result = recognise(view.rgb, depth, view.intrinsics, [can_model], X_WC=view.X_WC)
+    assert result.success, result.status
+    assert result.model_name == "can"
+    assert result.confidence >= 8
+    assert np.linalg.norm(result.translation_W - X_WO_CAN.translation()) < 0.005
+    # The can's axis (its symmetry axis) and, from the texture, its yaw.
+    z_est, z_true = result.X_WO.rotation().col(2), X_WO_CAN.rotation().col(2)
+    assert np.degrees(np.arccos(min(1.0, z_est @ z_true))) < 2.0
+    R_err = X_WO_CAN.rotation().inverse() @ result.X_WO.rotation()
+    assert np.degrees(R_err.ToAngleAxis().angle()) < 5.0
+    np.testing.assert_allclose(np.linalg.norm(result.quaternion_wxyz), 1.0)
+    assert result.lsq_rms_m <= result.ransac_rms_m + 1e-4
+    assert result.depth_fitness > 0.8
+    assert set(result.times_s) >= {"roi", "sift", "matching", "ransac",
+                                   "least_squares"}
+
+
+def test_calibration_error_moves_the_pose_with_the_camera(can_model, can_view):
+    view = can_view
+    X_WC_wrong = RigidTransform(view.X_WC.rotation(),
+                                view.X_WC.translation() + [0.0, 0.02, 0.0])
+    result = recognise(view.rgb, view.depth, view.intrinsics, [can_model],
+                       X_WC=X_WC_wrong)
+    assert result.success
+    shift = result.translation_W - X_WO_CAN.translation()
+    np.testing.assert_allclose(shift, [0.0, 0.02, 0.0], atol=0.004)
+
+
+@needs_shared_data
+def test_the_right_model_is_chosen(can_model, can_view):
+    box = build_reference_model("003_cracker_box", n_views=4)
+    result = recognise(can_view.rgb, can_view.depth, can_view.intrinsics,
+                       [box, can_model], X_WC=can_view.X_WC)
+    assert result.model_name == "can"
+    assert result.matches["can"] > result.matches["003_cracker_box"]
+
+
+def test_featureless_images_fail_with_a_status(can_model, can_view):
+    view = can_view
+    blank = np.zeros_like(view.rgb)
+    result = recognise(blank, view.depth, view.intrinsics, [can_model], X_WC=view.X_WC)
+    assert not result.success
+    assert result.status in ("no features", "too few matches")
+    assert result.X_WO is None and np.all(np.isnan(result.translation_W))
+    no_depth = recognise(view.rgb, np.zeros_like(view.depth), view.intrinsics,
+                         [can_model], X_WC=view.X_WC)
+    assert no_depth.status == "no depth"
+    with pytest.raises(ValueError, match="models"):
+        recognise(view.rgb, view.depth, view.intrinsics, [], X_WC=view.X_WC)

@@ -1,0 +1,97 @@
+import numpy as np
+import pytest
+from pydrake.common.value import AbstractValue
+from pydrake.math import RigidTransform, RollPitchYaw
+from pydrake.systems.analysis import Simulator
+from pydrake.systems.sensors import ImageDepth32F, ImageRgba8U
+
+from fusion_systems.systems.vision_estimator import (NO_ESTIMATE_YET,
+                                                      VisionPoseEstimator,
+                                                      VisionPoseEstimatorConfig)
+from fusion_systems.vision.depth_noise import DepthNoiseConfig
+from fusion_systems.vision.reference_model import build_reference_model
+from fusion_systems.vision.scene import render_scene
+
+X_WO = RigidTransform(RollPitchYaw(0.0, 0.0, -0.7), [0.49, -0.01, 0.0])
+
+
+@pytest.fixture(scope="module")
+def setup():
+    model = build_reference_model("can", n_views=8)
+    view = render_scene([("can", X_WO)])
+    return model, view
+
+
+def images(rgb, depth):
+    h, w = depth.shape
+    color = ImageRgba8U(w, h)
+    color.mutable_data[:, :, :3] = rgb
+    color.mutable_data[:, :, 3] = 255
+    z = ImageDepth32F(w, h)
+    z.mutable_data[:, :, 0] = depth
+    return color, z
+
+
+def updated(system, color, depth, time=0.0):
+    context = system.CreateDefaultContext()
+    context.SetTime(time)
+    system.GetInputPort("color_image").FixValue(context, AbstractValue.Make(color))
+    system.GetInputPort("depth_image").FixValue(context, AbstractValue.Make(depth))
+    system.ExecuteForcedEvents(context)  # runs the periodic update once
+    return context
+
+
+def test_ports_and_no_feedthrough(setup):
+    model, view = setup
+    system = VisionPoseEstimator([model], view.intrinsics.camera_info, view.X_WC)
+    for name in ("model_name", "X_WO", "confidence", "status", "valid", "result"):
+        system.GetOutputPort(name)
+    assert not system.HasAnyDirectFeedthrough()
+    context = system.CreateDefaultContext()
+    assert system.GetOutputPort("status").Eval(context) == NO_ESTIMATE_YET
+    assert system.GetOutputPort("valid").Eval(context)[0] == 0.0
+    assert system.period == pytest.approx(0.1)
+
+
+def test_estimate_from_fixed_images(setup):
+    model, view = setup
+    config = VisionPoseEstimatorConfig(depth_noise=DepthNoiseConfig(), seed=3)
+    system = VisionPoseEstimator([model], view.intrinsics, view.X_WC, config=config)
+    # Through the simulator: the periodic update at t = 0 fills the state.
+    simulator = Simulator(system)
+    context = simulator.get_mutable_context()
+    color, depth = images(view.rgb, view.depth)
+    system.GetInputPort("color_image").FixValue(context, AbstractValue.Make(color))
+    system.GetInputPort("depth_image").FixValue(context, AbstractValue.Make(depth))
+    simulator.AdvanceTo(0.05)
+    assert system.GetOutputPort("status").Eval(context) == "ok"
+    assert system.GetOutputPort("valid").Eval(context)[0] == 1.0
+    assert system.GetOutputPort("model_name").Eval(context) == "can"
+    assert system.GetOutputPort("confidence").Eval(context)[0] >= 6
+    X = system.GetOutputPort("X_WO").Eval(context)
+    assert np.linalg.norm(X.translation() - X_WO.translation()) < 0.005
+    axis_error = np.arccos(min(1.0, X.rotation().col(2) @ X_WO.rotation().col(2)))
+    assert np.degrees(axis_error) < 2.0
+    assert system.GetOutputPort("result").Eval(context).success
+
+
+def test_blank_image_gives_a_failure_status(setup):
+    model, view = setup
+    system = VisionPoseEstimator([model], view.intrinsics, view.X_WC)
+    context = updated(system, *images(np.zeros_like(view.rgb), view.depth))
+    assert system.GetOutputPort("valid").Eval(context)[0] == 0.0
+    status = system.GetOutputPort("status").Eval(context)
+    assert status in ("no features", "too few matches")
+    assert system.GetOutputPort("confidence").Eval(context)[0] == 0.0
+    # Wrong image sizes do not raise either.
+    small = images(view.rgb[:240, :320], view.depth[:240, :320])
+    context = updated(system, *small)
+    assert system.GetOutputPort("status").Eval(context).startswith("image size")
+
+
+def test_bad_construction(setup):
+    model, view = setup
+    with pytest.raises(ValueError, match="models"):
+        VisionPoseEstimator([], view.intrinsics, view.X_WC)
+    with pytest.raises(ValueError, match="period"):
+        VisionPoseEstimatorConfig(period=0.0)
