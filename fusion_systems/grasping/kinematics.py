@@ -1,0 +1,120 @@
+"""Inverse kinematics of the hand-arm's palm (Drake InverseKinematics)."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+from pydrake.math import RigidTransform, RotationMatrix
+from pydrake.multibody.inverse_kinematics import InverseKinematics
+from pydrake.multibody.plant import MultibodyPlant
+from pydrake.solvers import Solve
+
+from fusion_systems import hand
+
+
+@dataclasses.dataclass(frozen=True)
+class IkResult:
+    """One IK solve.
+
+    Attributes:
+        q: the hand-arm's joint angles (rad), in ``hand.ALL_JOINTS`` order.
+        success: whether the solver met every constraint.
+        position_error: distance (m) of the reached palm point from the target.
+        angle_error: the largest orientation error (rad) of the constrained
+            palm axes.
+    """
+
+    q: np.ndarray
+    success: bool
+    position_error: float
+    angle_error: float
+
+
+class HandArmKinematics:
+    """A plant holding only the hand-arm, for forward and inverse kinematics.
+
+    Args:
+        X_WBase: where the arm base is welded (as in the simulation).
+    """
+
+    def __init__(self, *, X_WBase: RigidTransform = RigidTransform()):
+        self.plant = MultibodyPlant(0.0)
+        self.model = hand.AddHandArm(self.plant, X_WBase=X_WBase)
+        self.plant.Finalize()
+        self.context = self.plant.CreateDefaultContext()
+        self.palm_frame = self.plant.GetFrameByName(hand.PALM_BODY, self.model)
+        self.X_WBase = X_WBase
+        names = hand.actuated_joint_names(self.plant, self.model)
+        starts = [self.plant.GetJointByName(j, self.model).position_start() for j in names]
+        if names != hand.ALL_JOINTS or starts != list(range(len(names))):
+            raise RuntimeError("hand-arm joints are not in hand.ALL_JOINTS order")
+        self.arm_indices = np.arange(len(hand.ARM_JOINTS))
+        self.q_lower = self.plant.GetPositionLowerLimits()
+        self.q_upper = self.plant.GetPositionUpperLimits()
+
+    def palm_pose(self, q: np.ndarray) -> RigidTransform:
+        """X_WP at joint angles ``q``."""
+        self.plant.SetPositions(self.context, np.asarray(q, float))
+        return self.palm_frame.CalcPoseInWorld(self.context)
+
+    def frame_pose(self, q: np.ndarray, body_name: str) -> RigidTransform:
+        """X_WB of a hand-arm body at joint angles ``q``."""
+        self.plant.SetPositions(self.context, np.asarray(q, float))
+        return self.plant.GetBodyByName(body_name, self.model).EvalPoseInWorld(self.context)
+
+    def solve_palm(self, q_seed: np.ndarray, *, p_PQ=(0.0, 0.0, 0.0),
+                   p_WQ, position_tolerance: float = 2e-4,
+                   axes: tuple = (), angle_tolerance: float = 0.01) -> IkResult:
+        """Arm angles putting the palm point Q at ``p_WQ``, the fingers held.
+
+        Args:
+            q_seed: the current joint angles; the initial guess, the cost's
+                nominal, and the fixed finger angles.
+            p_PQ: the point Q in the palm frame P.
+            p_WQ: where Q should be, in W.
+            position_tolerance: half-width (m) of the position box.
+            axes: pairs ``(a_P, b_W)``: the palm axis a_P should point along
+                the world direction b_W, within ``angle_tolerance`` (rad).
+            angle_tolerance: see ``axes``.
+        """
+        q_seed = np.asarray(q_seed, dtype=float)
+        if q_seed.shape != (self.plant.num_positions(),):
+            raise ValueError(f"q_seed: expected {self.plant.num_positions()} angles, "
+                             f"got shape {q_seed.shape}")
+        p_WQ = np.asarray(p_WQ, float)
+        ik = InverseKinematics(self.plant, with_joint_limits=True)
+        q = ik.q()
+        prog = ik.get_mutable_prog()
+        world = self.plant.world_frame()
+        tol = np.full(3, position_tolerance)
+        ik.AddPositionConstraint(self.palm_frame, np.asarray(p_PQ, float), world,
+                                 p_WQ - tol, p_WQ + tol)
+        for a_P, b_W in axes:
+            ik.AddAngleBetweenVectorsConstraint(self.palm_frame, np.asarray(a_P, float),
+                                                world, np.asarray(b_W, float),
+                                                0.0, angle_tolerance)
+        fingers = slice(len(hand.ARM_JOINTS), None)
+        prog.AddBoundingBoxConstraint(q_seed[fingers], q_seed[fingers], q[fingers])
+        prog.AddQuadraticErrorCost(np.eye(len(q_seed)) * 1e-2, q_seed, q)
+        prog.SetInitialGuess(q, q_seed)
+        result = Solve(prog)
+        q_sol = result.GetSolution(q)
+        return self._report(q_sol, result.is_success(), p_PQ, p_WQ, axes)
+
+    def _report(self, q, success, p_PQ, p_WQ, axes) -> IkResult:
+        X_WP = self.palm_pose(q)
+        position_error = float(np.linalg.norm(X_WP @ np.asarray(p_PQ, float) - p_WQ))
+        angle_error = 0.0
+        for a_P, b_W in axes:
+            a_W = X_WP.rotation() @ (np.asarray(a_P, float) / np.linalg.norm(a_P))
+            b = np.asarray(b_W, float) / np.linalg.norm(b_W)
+            angle_error = max(angle_error, float(np.arccos(np.clip(a_W @ b, -1, 1))))
+        return IkResult(q=q, success=bool(success), position_error=position_error,
+                        angle_error=angle_error)
+
+
+def palm_axes_for(R_WP: RotationMatrix) -> tuple:
+    """The (a_P, b_W) axis pairs asking for palm orientation ``R_WP``."""
+    R = R_WP.matrix()
+    return (((1.0, 0.0, 0.0), R[:, 0]), ((0.0, 0.0, 1.0), R[:, 2]))

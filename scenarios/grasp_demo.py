@@ -1,0 +1,193 @@
+"""The hand-arm grasps an object using its TRUE pose and the fingertip sensors.
+
+A check of the hand, the grasp planner and the GraspController without vision
+or the rectifier: the controller's estimate is the object's ground-truth pose.
+
+    python scenarios/grasp_demo.py --object can --target 0.45 0.15 0
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import os
+import time
+
+import numpy as np
+from pydrake.common.value import AbstractValue
+from pydrake.math import RigidTransform, RollPitchYaw
+from pydrake.multibody.plant import AddMultibodyPlant, MultibodyPlantConfig
+from pydrake.systems.analysis import Simulator
+from pydrake.systems.framework import DiagramBuilder, LeafSystem
+
+from fusion_systems import hand
+from fusion_systems.contact_sensing.noise import FingertipSensorConfig
+from fusion_systems.objects import OBJECT_BODY_NAME, AddObject, AddTable
+from fusion_systems.systems.fingertip_sensors import FingertipForceSensors
+from fusion_systems.systems.grasp_controller import GraspController, GraspControllerConfig
+
+
+class TruePose(LeafSystem):
+    """Outputs one body's pose from the plant's body poses (ground truth),
+    optionally shifted by a constant world-frame offset (a biased estimate)."""
+
+    def __init__(self, body_index, offset_W=(0.0, 0.0, 0.0)):
+        super().__init__()
+        self._index = int(body_index)
+        self._offset = RigidTransform(np.asarray(offset_W, float))
+        self._poses = self.DeclareAbstractInputPort("body_poses",
+                                                    AbstractValue.Make([RigidTransform()]))
+        self.DeclareAbstractOutputPort(
+            "X_WO", lambda: AbstractValue.Make(RigidTransform()),
+            lambda c, out: out.set_value(self._offset @ self._poses.Eval(c)[self._index]))
+
+
+@dataclasses.dataclass
+class GraspDemo:
+    """The built demo and the handles run_grasp_demo needs."""
+
+    diagram: object
+    plant: object
+    controller: GraspController
+    object_body: object
+    hand_model: object
+
+
+def build_grasp_demo(*, object_name: str = "can", X_WO=RigidTransform([0.5, 0.0, 0.0]),
+                     config: GraspControllerConfig | None = None,
+                     time_step: float = 1e-3, sensor_period: float = 1e-3,
+                     sensor_noise: bool = False, discrete_contact_approximation: str = "",
+                     estimate_offset_W=(0.0, 0.0, 0.0), meshcat=None) -> GraspDemo:
+    """Builds table + object + hand-arm + true-pose-fed GraspController.
+
+    Args:
+        object_name: the catalogue object.
+        X_WO: its initial pose, standing on the table.
+        config: the controller's settings (default: for ``object_name``).
+        time_step: the plant's discrete step (s).
+        sensor_period: the fingertip sensors' sampling period (s).
+        sensor_noise: Nano17 noise and quantisation when true, else exact.
+        discrete_contact_approximation: the plant's ("" is Drake's default).
+        estimate_offset_W: added to the true position the controller sees.
+        meshcat: visualise there when given.
+    """
+    config = config or GraspControllerConfig(object_name=object_name)
+    builder = DiagramBuilder()
+    plant, scene_graph = AddMultibodyPlant(
+        MultibodyPlantConfig(time_step=time_step, contact_model="point",
+                             discrete_contact_approximation=discrete_contact_approximation),
+        builder)
+    model = hand.AddHandArm(plant)
+    AddTable(plant)
+    obj = AddObject(plant, object_name)
+    plant.Finalize()
+    body = plant.GetBodyByName(OBJECT_BODY_NAME, obj)
+    plant.SetDefaultFloatingBaseBodyPose(body, X_WO)
+
+    sensor_config = FingertipSensorConfig(period=sensor_period)
+    if not sensor_noise:
+        sensor_config = dataclasses.replace(sensor_config, quantise=False,
+                                            force_noise_std=0.0, torque_noise_std=0.0)
+    sensors = builder.AddSystem(FingertipForceSensors(
+        plant, hand.fingertip_infos(), model_instance=model, config=sensor_config))
+    builder.Connect(plant.get_reaction_forces_output_port(), sensors.reaction_forces_input)
+    builder.Connect(plant.get_body_poses_output_port(), sensors.body_poses_input)
+    builder.Connect(plant.get_body_spatial_accelerations_output_port(),
+                    sensors.body_spatial_accelerations_input)
+    truth = builder.AddSystem(TruePose(body.index(), estimate_offset_W))
+    builder.Connect(plant.get_body_poses_output_port(), truth.get_input_port())
+    controller = builder.AddSystem(GraspController(config))
+    builder.Connect(truth.get_output_port(), controller.get_X_WO_estimate_input_port())
+    builder.Connect(sensors.wrenches_output, controller.get_wrenches_input_port())
+    builder.Connect(plant.get_state_output_port(model), controller.get_plant_state_input_port())
+    builder.Connect(controller.get_desired_state_output_port(),
+                    plant.get_desired_state_input_port(model))
+    if meshcat is not None:
+        from pydrake.visualization import AddDefaultVisualization
+        AddDefaultVisualization(builder, meshcat)
+    diagram = builder.Build()
+    return GraspDemo(diagram, plant, controller, body, model)
+
+
+def run_grasp_demo(demo: GraspDemo, *, max_time: float = 20.0, on_step=None) -> dict:
+    """Runs until the controller is done; returns what happened, measured."""
+    simulator = Simulator(demo.diagram)
+    context = simulator.get_mutable_context()
+    plant_context = demo.plant.GetMyContextFromRoot(context)
+    hand.SetHandArmPositions(demo.plant, plant_context, demo.hand_model, hand.HOME_POSITIONS)
+    controller_context = demo.controller.GetMyContextFromRoot(context)
+    simulator.Initialize()
+    config = demo.controller.config
+    wall = time.perf_counter()
+    max_height, phases = 0.0, []
+    while context.get_time() < max_time:
+        simulator.AdvanceTo(context.get_time() + 0.05)
+        phase = demo.controller.get_phase_output_port().Eval(controller_context)
+        if not phases or phases[-1][0] != phase:
+            status = demo.controller.get_status_output_port().Eval(controller_context)
+            phases.append((phase, round(context.get_time(), 3), status))
+        z = demo.object_body.EvalPoseInWorld(plant_context).translation()[2]
+        max_height = max(max_height, z)
+        if on_step is not None:
+            on_step(context)
+        if demo.controller.get_done_output_port().Eval(controller_context)[0] > 0.5:
+            break
+    wall = time.perf_counter() - wall
+    simulator.AdvanceTo(context.get_time() + 0.3)    # let the object settle
+    X_WO = demo.object_body.EvalPoseInWorld(plant_context)
+    target = np.asarray(config.p_W_target)
+    tilt = np.degrees(np.arccos(np.clip(X_WO.rotation().col(2)[2], -1, 1)))
+    error = float(np.linalg.norm(X_WO.translation()[:2] - target[:2]))
+    return {
+        "phase": demo.controller.get_phase_output_port().Eval(controller_context),
+        "status": demo.controller.get_status_output_port().Eval(controller_context),
+        "phases": phases,
+        "max_lift_m": max_height,
+        "placement_error_mm": 1e3 * error,
+        "tilt_deg": float(tilt),
+        "final_p_WO": X_WO.translation().tolist(),
+        "final_rpy": RollPitchYaw(X_WO.rotation()).vector().tolist(),
+        "sim_seconds": context.get_time(),
+        "wall_seconds": wall,
+        "wall_per_sim_second": wall / max(context.get_time(), 1e-9),
+    }
+
+
+def main():
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--object", default="can")
+    parser.add_argument("--x", type=float, nargs=3, default=(0.5, 0.0, 0.0),
+                        help="initial object position")
+    parser.add_argument("--yaw_deg", type=float, default=0.0)
+    parser.add_argument("--offset", type=float, nargs=3, default=(0.0, 0.0, 0.0),
+                        help="error added to the true position the controller sees")
+    parser.add_argument("--target", type=float, nargs=3, default=(0.45, 0.15, 0.0))
+    parser.add_argument("--meshcat_html", help="save a Meshcat recording here")
+    parser.add_argument("--json", help="write the result here")
+    args = parser.parse_args()
+    os.environ.setdefault("DRAKE_ALLOW_NETWORK", "meshcat")
+    meshcat = None
+    if args.meshcat_html:
+        from pydrake.geometry import Meshcat, MeshcatParams
+        meshcat = Meshcat(MeshcatParams(port=0))
+        meshcat.StartRecording()
+    X_WO = RigidTransform(RollPitchYaw(0, 0, np.radians(args.yaw_deg)), args.x)
+    demo = build_grasp_demo(object_name=args.object, X_WO=X_WO, meshcat=meshcat,
+                            sensor_period=5e-3, estimate_offset_W=args.offset,
+                            config=GraspControllerConfig(object_name=args.object,
+                                                         p_W_target=tuple(args.target)))
+    result = run_grasp_demo(demo)
+    if meshcat is not None:
+        meshcat.StopRecording()
+        meshcat.PublishRecording()
+        with open(args.meshcat_html, "w") as f:
+            f.write(meshcat.StaticHtml())
+    print(json.dumps(result, indent=1))
+    if args.json:
+        with open(args.json, "w") as f:
+            json.dump(result, f, indent=1)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,151 @@
+"""The GraspController: its state machine alone, then a full grasp (slow)."""
+
+import importlib.util
+import sys
+
+import numpy as np
+import pytest
+from pydrake.common.value import AbstractValue
+from pydrake.math import RigidTransform
+from pydrake.systems.analysis import Simulator
+from pydrake.systems.framework import DiagramBuilder
+
+from fusion_systems import hand
+from fusion_systems.paths import SCENARIOS_DIR
+from fusion_systems.systems.grasp_controller import GraspController, GraspControllerConfig
+
+FAST = dict(observe_time=0.02, pregrasp_duration=0.05, approach_duration=0.05,
+            close_duration=0.1, release_duration=0.05, retreat_duration=0.05,
+            squeeze_duration=0.05, lift_duration=0.05)
+Q_HOME = np.array([hand.HOME_POSITIONS[j] for j in hand.ALL_JOINTS])
+
+
+def _run(controller, *, X_WO=None, valid=None, wrenches=None, until=1.0):
+    """Runs the controller with fixed inputs and a perfectly tracking arm
+    (its desired state fed back as the plant state); returns the phases seen,
+    the status at the end and the controller's context."""
+    builder = DiagramBuilder()
+    builder.AddSystem(controller)
+    builder.Connect(controller.get_desired_state_output_port(),
+                    controller.get_plant_state_input_port())
+    diagram = builder.Build()
+    simulator = Simulator(diagram)
+    context = controller.GetMyMutableContextFromRoot(simulator.get_mutable_context())
+    if X_WO is not None:
+        controller.get_X_WO_estimate_input_port().FixValue(context, AbstractValue.Make(X_WO))
+    if valid is not None:
+        controller.get_estimate_valid_input_port().FixValue(context, [valid])
+    controller.get_wrenches_input_port().FixValue(
+        context, np.zeros(24) if wrenches is None else wrenches)
+    phases = []
+    while context.get_time() < until:
+        simulator.AdvanceTo(context.get_time() + controller.config.period)
+        phase = controller.get_phase_output_port().Eval(context)
+        if not phases or phases[-1] != phase:
+            phases.append(phase)
+    return phases, controller.get_status_output_port().Eval(context), context
+
+
+def _wrenches(fingers, force=1.0):
+    w = np.zeros((4, 6))
+    for f in fingers:
+        w[hand.FINGER_NAMES.index(f), 5] = force
+    return w.ravel()
+
+
+def test_ports_have_no_direct_feedthrough():
+    controller = GraspController()
+    assert not controller.HasAnyDirectFeedthrough()
+    assert controller.get_desired_state_output_port().size() == 32
+    assert controller.get_wrenches_input_port().size() == 24
+
+
+def test_observe_holds_home_without_a_valid_estimate():
+    for kwargs in (dict(), dict(X_WO=RigidTransform([0.5, 0, 0]), valid=0.0)):
+        controller = GraspController()
+        phases, status, context = _run(controller, until=0.5, **kwargs)
+        assert phases == ["observe"]
+        assert "valid" in status
+        x_d = controller.get_desired_state_output_port().Eval(context)
+        np.testing.assert_allclose(x_d[:16], Q_HOME, atol=1e-9)
+        np.testing.assert_allclose(x_d[16:], 0.0, atol=1e-12)
+
+
+def test_valid_estimate_starts_the_pregrasp():
+    controller = GraspController(GraspControllerConfig(observe_time=0.1))
+    phases, _, context = _run(controller, X_WO=RigidTransform([0.5, 0, 0]), valid=1.0,
+                              until=0.5)
+    assert phases == ["observe", "pregrasp"]
+    x_d = controller.get_desired_state_output_port().Eval(context)
+    assert np.abs(x_d[:4] - Q_HOME[:4]).max() > 0.01       # the arm is moving
+    assert np.abs(x_d[20:]).max() == 0.0                    # the hand stays open
+
+
+def test_closure_without_contacts_retries_then_fails():
+    controller = GraspController(GraspControllerConfig(max_retries=2, **FAST))
+    phases, status, context = _run(controller, X_WO=RigidTransform([0.5, 0, 0]), until=2.0)
+    assert controller.get_done_output_port().Eval(context)[0] == 1.0
+    assert phases[:4] == ["observe", "pregrasp", "approach", "close"]
+    assert phases.count("reopen") == 2 and phases.count("close") == 3
+    assert phases[-1] == "failed" and "after 2 retries" in status
+
+
+def test_one_contact_is_not_a_grasp():
+    controller = GraspController(GraspControllerConfig(max_retries=1, **FAST))
+    phases, status, _ = _run(controller, X_WO=RigidTransform([0.5, 0, 0]),
+                             wrenches=_wrenches(["thumb"]), until=0.6)
+    assert "reopen" in phases and "squeeze" not in phases
+    # The retry names the contact it found.
+    assert "['thumb']" in status or phases[-1] == "failed"
+
+
+def test_thumb_and_a_finger_squeeze_and_lift():
+    controller = GraspController(GraspControllerConfig(**FAST))
+    phases, status, _ = _run(controller, X_WO=RigidTransform([0.5, 0, 0]),
+                             wrenches=_wrenches(["thumb", "middle"]), until=0.6)
+    assert phases[:7] == ["observe", "pregrasp", "approach", "close", "squeeze", "lift",
+                          "transport"], status
+
+
+def test_config_rejects_bad_values():
+    with pytest.raises(ValueError, match="close_duration"):
+        GraspControllerConfig(close_duration=-1.0)
+    with pytest.raises(ValueError, match="p_W_target"):
+        GraspControllerConfig(p_W_target=(0.1, 0.2))
+
+
+def _grasp_demo_module():
+    spec = importlib.util.spec_from_file_location("grasp_demo", SCENARIOS_DIR / "grasp_demo.py")
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = module     # its dataclasses look themselves up there
+    spec.loader.exec_module(module)
+    return module
+
+
+@pytest.mark.slow
+def test_grasps_lifts_and_places_the_can_upright():
+    demo_module = _grasp_demo_module()
+    target = (0.45, 0.15, 0.0)
+    demo = demo_module.build_grasp_demo(
+        object_name="can", X_WO=RigidTransform([0.5, 0.0, 0.0]), sensor_period=5e-3,
+        config=GraspControllerConfig(object_name="can", p_W_target=target))
+    result = demo_module.run_grasp_demo(demo, max_time=15.0)
+    print(result)
+    assert result["phase"] == "done", result["status"]
+    assert result["max_lift_m"] > 0.10
+    assert result["placement_error_mm"] < 10.0
+    assert result["tilt_deg"] < 10.0
+
+
+def test_config_loads_from_yaml_and_is_checked_by_the_controller():
+    from pydrake.common.yaml import yaml_load_typed
+
+    config = yaml_load_typed(schema=GraspControllerConfig,
+                             data="{grip_force: 4.0, p_W_target: [0.4, 0.1, 0.0]}")
+    assert config.grip_force == 4.0 and config.p_W_target == [0.4, 0.1, 0.0]
+    with pytest.raises(RuntimeError, match="grip_forse"):
+        yaml_load_typed(schema=GraspControllerConfig, data="{grip_forse: 4.0}")
+    # yaml_load_typed assigns fields after construction: the controller checks.
+    config.max_retries = -1
+    with pytest.raises(ValueError, match="max_retries"):
+        GraspController(config)
