@@ -1,4 +1,8 @@
-"""FingertipForceSensors against known loads on a small plant."""
+"""FingertipForceSensors against known loads on a small plant and on the
+hand-arm's four fingertips; the counter-based noise streams; the speed
+benchmark's tiny mode."""
+
+import sys
 
 import numpy as np
 import pytest
@@ -12,7 +16,10 @@ from pydrake.multibody.tree import (FixedOffsetFrame, PrismaticJoint, RevoluteJo
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 
+from fusion_systems import hand
 from fusion_systems.contact_sensing import Sphere, localise_contact
+from fusion_systems.contact_sensing.noise import CounterRng
+from fusion_systems.paths import PROJECT_ROOT
 from fusion_systems.systems.fingertip_sensors import (FingertipForceSensors,
                                                       FingertipSensorConfig)
 
@@ -180,3 +187,90 @@ def test_rejects_bad_fingertips():
         FingertipForceSensors(plant, [("tip", "no_such_joint", "tip")])
     with pytest.raises(ValueError, match="config"):
         FingertipForceSensors(plant, [("tip", "tip_ft", "tip")], config={})
+
+
+def test_four_moving_fingertips_each_read_their_own_load():
+    """On the hand-arm, moving fast under PD control and gravity, each tip
+    reads the known external wrench on it (not its neighbours', not its own
+    inertia's), including the velocity-product terms."""
+    builder = DiagramBuilder()
+    plant, _ = AddMultibodyPlantSceneGraph(builder, 1e-3)
+    model = hand.AddHandArm(plant)
+    plant.SetUseSampledOutputPorts(False)
+    plant.Finalize()
+    sensors = builder.AddSystem(FingertipForceSensors(
+        plant, hand.fingertip_infos(), config=FingertipSensorConfig.noise_free(),
+        model_instance=model))
+    builder.Connect(plant.get_reaction_forces_output_port(), sensors.reaction_forces_input)
+    builder.Connect(plant.get_body_poses_output_port(), sensors.body_poses_input)
+    builder.Connect(plant.get_body_spatial_accelerations_output_port(),
+                    sensors.body_spatial_accelerations_input)
+    builder.Connect(plant.get_body_spatial_velocities_output_port(),
+                    sensors.body_spatial_velocities_input)
+    diagram = builder.Build()
+    context = diagram.CreateDefaultContext()
+    plant_context = plant.GetMyMutableContextFromRoot(context)
+    rng = np.random.default_rng(3)
+    hand.SetHandArmPositions(plant, plant_context, model, hand.HOME_POSITIONS)
+    q = hand.positions_vector(plant, model, hand.HOME_ARM | hand.CLOSED_HAND)
+    plant.get_desired_state_input_port(model).FixValue(plant_context, np.r_[q, 0 * q])
+    plant.SetVelocities(plant_context, model, 3.0 * rng.standard_normal(q.size))
+    applied, expected = [], []
+    for tip in sensors.fingertips:
+        p_TQ, tau_W, f_W = 0.01 * rng.standard_normal(3), 0.01 * rng.standard_normal(3), \
+            rng.standard_normal(3)
+        F = ExternallyAppliedSpatialForce()
+        F.body_index = tip.body.index()
+        F.p_BoBq_B = p_TQ
+        F.F_Bq_W = SpatialForce(tau_W, f_W)
+        applied.append(F)
+        R_SW = (tip.body.EvalPoseInWorld(plant_context) @ tip.X_TS).rotation().inverse()
+        p_SQ = tip.X_TS.inverse() @ p_TQ
+        f_S = R_SW @ f_W
+        expected.append(np.r_[R_SW @ tau_W + np.cross(p_SQ, f_S), f_S])
+    plant.get_applied_spatial_force_input_port().FixValue(plant_context, applied)
+    A = plant.get_body_spatial_accelerations_output_port().Eval(plant_context)
+    assert min(np.linalg.norm(A[int(tip.body.index())].translational())
+               for tip in sensors.fingertips) > 1.0  # the inertia compensation matters
+    np.testing.assert_allclose(sensors.CalcTrueWrenches(sensors.GetMyContextFromRoot(context)),
+                               expected, atol=1e-9)
+
+
+def test_counter_rng_streams_are_pure_functions_of_seed_and_count():
+    rng = CounterRng()
+    a = rng.generator(7, 41).standard_normal(50)
+    rng.generator(7, 42).standard_normal(3)  # another sample in between
+    np.testing.assert_array_equal(rng.generator(7, 41).standard_normal(50), a)
+    np.testing.assert_array_equal(CounterRng().generator(7, 41).standard_normal(50), a)
+    others = [rng.generator(7, 42).standard_normal(50), rng.generator(8, 41).standard_normal(50)]
+    assert all(np.abs(b - a).max() > 0.1 for b in others)
+    draws = np.array([rng.generator(0, k).standard_normal(4) for k in range(2000)])
+    assert abs(draws.mean()) < 0.05 and abs(draws.std() - 1) < 0.05
+    with pytest.raises(ValueError, match="seed"):
+        rng.generator(-1, 0)
+
+
+def test_reseeding_replays_the_noise():
+    diagram, plant, sensors = _build(config=FingertipSensorConfig(seed=3))
+    simulator = Simulator(diagram)
+    context = sensors.GetMyContextFromRoot(simulator.get_context())
+    simulator.AdvanceTo(0.0035)
+    first = sensors.wrenches_output.Eval(context).copy()
+    simulator.AdvanceTo(0.0105)
+    sensors.set_seed(context, 3)  # back to sample 0 of seed 3
+    simulator.get_mutable_context().SetTime(0.0)
+    simulator.Initialize()
+    simulator.AdvanceTo(0.0035)
+    np.testing.assert_array_equal(sensors.wrenches_output.Eval(context), first)
+
+
+def test_speed_benchmark_tiny(tmp_path):
+    sys.path.insert(0, str(PROJECT_ROOT / "benchmarks"))
+    try:
+        import sensor_speed
+    finally:
+        sys.path.pop(0)
+    results = sensor_speed.main(["--tiny", "--json", str(tmp_path / "speed.json")])
+    assert (tmp_path / "speed.json").is_file()
+    assert results["fingertips"] == 4 and results["ms_per_sample"]["isolated"] > 0
+    assert all(v > 0 for v in results["wall_s_per_sim_s"].values())

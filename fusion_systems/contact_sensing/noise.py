@@ -68,7 +68,44 @@ class FingertipSensorConfig:
 
 
 def _per_axis(torque: float, force: float) -> np.ndarray:
-    return np.repeat([torque, force], 3)
+    return np.array([torque, torque, torque, force, force, force])
+
+
+class CounterRng:
+    """Counter-based random streams: ``generator(seed, count)`` is a
+    Generator whose draws depend only on ``seed`` and ``count`` (Philox keyed
+    by the seed, counter at the count), so a sampled system can keep just the
+    count in its state and stay deterministic under a seed.
+
+    One Philox is reset in place each call: about ten times cheaper than
+    constructing a fresh Generator per sample. The returned Generator is only
+    valid until the next call.
+    """
+
+    _STREAM = 1  # the Philox key's second word: the per-sample noise stream
+
+    def __init__(self):
+        self._bit_generator = np.random.Philox(key=[0, self._STREAM])
+        self._generator = np.random.Generator(self._bit_generator)
+        self._state = self._bit_generator.state
+        self._state["buffer_pos"] = 4  # an empty buffer: draws start at the counter
+        self._state["has_uint32"] = 0
+
+    def generator(self, seed: int, count: int) -> np.random.Generator:
+        """The Generator of sample ``count`` under ``seed`` (both >= 0).
+
+        Raises:
+            ValueError: if ``seed`` or ``count`` is negative or 2**64 or more.
+        """
+        if not (0 <= seed < 2**64 and 0 <= count < 2**64):
+            raise ValueError(
+                f"seed and count must be in [0, 2**64), got {seed!r} and {count!r}")
+        # Counter word 0 counts the blocks drawn within a sample, word 1 is
+        # the sample; the setter copies the arrays, so they can be reused.
+        self._state["state"]["counter"][:] = (0, count, 0, 0)
+        self._state["state"]["key"][0] = seed
+        self._bit_generator.state = self._state
+        return self._generator
 
 
 def draw_bias(config: FingertipSensorConfig, num_sensors: int,
@@ -80,7 +117,10 @@ def draw_bias(config: FingertipSensorConfig, num_sensors: int,
 
 def step_drift(drift: np.ndarray, config: FingertipSensorConfig, dt: float,
                rng: np.random.Generator) -> np.ndarray:
-    """Advances the random-walk drift (num_sensors, 6) by ``dt`` seconds."""
+    """Advances the random-walk drift (num_sensors, 6) by ``dt`` seconds
+    (without drawing from ``rng`` if there is no drift)."""
+    if config.torque_drift_rate == 0 and config.force_drift_rate == 0:
+        return drift
     rate = _per_axis(config.torque_drift_rate, config.force_drift_rate)
     return drift + rng.standard_normal(drift.shape) * rate * np.sqrt(dt)
 
@@ -90,8 +130,10 @@ def measure(F_true: np.ndarray, config: FingertipSensorConfig, *,
             rng: np.random.Generator) -> np.ndarray:
     """A reading (num_sensors, 6) of the true wrenches [tau; f]: true value
     plus bias, drift and white noise, quantised to the resolution."""
-    std = _per_axis(config.torque_noise_std, config.force_noise_std)
-    reading = F_true + bias + drift + rng.standard_normal(F_true.shape) * std
+    reading = F_true + bias + drift
+    if config.torque_noise_std > 0 or config.force_noise_std > 0:
+        std = _per_axis(config.torque_noise_std, config.force_noise_std)
+        reading = reading + rng.standard_normal(F_true.shape) * std
     if config.quantise:
         step = _per_axis(config.torque_resolution, config.force_resolution)
         reading = np.round(reading / step) * step

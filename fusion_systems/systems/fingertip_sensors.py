@@ -13,8 +13,8 @@ from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import ModelInstanceIndex
 from pydrake.systems.framework import BasicVector, LeafSystem
 
-from fusion_systems.contact_sensing.noise import (FingertipSensorConfig, draw_bias,
-                                                  measure, step_drift)
+from fusion_systems.contact_sensing.noise import (CounterRng, FingertipSensorConfig,
+                                                  draw_bias, measure, step_drift)
 
 __all__ = ["FingertipForceSensors", "FingertipSensorConfig", "Fingertip",
            "resolve_fingertips"]
@@ -104,6 +104,9 @@ class FingertipForceSensors(LeafSystem):
     It is reported about the origin of S (the joint's child frame Jc),
     expressed in S, in ``SpatialForce`` order [tau; f], with the configured
     noise, sampled periodically (discrete state; the output is the state).
+    Sample k's noise is a pure function of the seed and k (a counter-based
+    stream, see :class:`~fusion_systems.contact_sensing.noise.CounterRng`),
+    so a run is deterministic under a seed.
 
     .. pydrake_system::
 
@@ -140,12 +143,16 @@ class FingertipForceSensors(LeafSystem):
         self._config = config
         n = len(self._tips)
         self._g_W = np.asarray(plant.gravity_field().gravity_vector())
-        self._inertia = []
-        for tip in self._tips:
-            M = tip.body.default_spatial_inertia()
-            self._inertia.append((M.get_mass(), np.asarray(M.get_com()),
-                                  M.CalcRotationalInertia().ShiftToCenterOfMass(
-                                      M.get_mass(), M.get_com()).CopyToFullMatrix3()))
+        self._body_indices = [int(tip.body.index()) for tip in self._tips]
+        self._joint_indices = [int(tip.joint.index()) for tip in self._tips]
+        self._mass = np.empty((n, 1))
+        self._p_TTcm = np.empty((n, 3))
+        self._I_Tcm = np.empty((n, 3, 3))
+        self._K = np.empty((n, 6, 12))
+        for i, tip in enumerate(self._tips):
+            self._mass[i], self._p_TTcm[i], self._I_Tcm[i], self._K[i] = _tip_constants(
+                tip.body.default_spatial_inertia(), tip.X_TS)
+        self._noise = CounterRng()
 
         self.reaction_forces_input = self.DeclareAbstractInputPort(
             "reaction_forces", AbstractValue.Make([SpatialForce()]))
@@ -182,42 +189,37 @@ class FingertipForceSensors(LeafSystem):
             [bias.ravel(), np.zeros(6 * n), [0.0, float(int(seed))]]))
 
     def CalcTrueWrenches(self, context) -> np.ndarray:
-        """The noise-free wrenches (n, 6), [tau; f] in S, from the inputs."""
+        """The noise-free wrenches (n, 6), [tau; f] in S, from the inputs.
+
+        All tips at once: per tip only the inputs are gathered in Python; each
+        tip's constant geometry and inertia are folded into one 6 x 12 matrix
+        at construction."""
         reactions = self.reaction_forces_input.Eval(context)
         X_WB = self.body_poses_input.Eval(context)
         A_WB = self.body_spatial_accelerations_input.Eval(context)
-        V_WB = (self.body_spatial_velocities_input.Eval(context)
-                if self.body_spatial_velocities_input.HasValue(context) else None)
-        wrenches = np.empty((len(self._tips), 6))
-        for i, (tip, (mass, p_TTcm, I_Tcm)) in enumerate(zip(self._tips, self._inertia)):
-            b = int(tip.body.index())
-            X_WT = X_WB[b]
-            R_WT = X_WT.rotation().matrix()
-            X_WS = X_WT @ tip.X_TS
-            R_WS = X_WS.rotation().matrix()
-            p_WS = X_WS.translation()
-            p_TcmW = R_WT @ p_TTcm  # from To to Tcm, in W
-            p_WTcm = X_WT.translation() + p_TcmW
-            I_W = R_WT @ I_Tcm @ R_WT.T
-            alpha, a_To = A_WB[b].rotational(), A_WB[b].translational()
-            w = np.zeros(3) if V_WB is None else V_WB[b].rotational()
-            # Rate of change of the tip's momentum, about Tcm.
-            a_Tcm = a_To + np.cross(alpha, p_TcmW) + np.cross(w, np.cross(w, p_TcmW))
-            f_net = mass * a_Tcm
-            tau_net_Tcm = I_W @ alpha + np.cross(w, I_W @ w)
-            # Joint reaction on T, about So, re-expressed in W.
-            F_joint = reactions[int(tip.joint.index())]
-            f_joint = R_WS @ F_joint.translational()
-            tau_joint_So = R_WS @ F_joint.rotational()
-            f_contact = f_net - mass * self._g_W - f_joint
-            # Moments about So: the net one shifted from Tcm, less the joint's
-            # (gravity acts at Tcm).
-            p_SoTcm = p_WTcm - p_WS
-            tau_contact_So = (tau_net_Tcm + np.cross(p_SoTcm, f_net)
-                              - np.cross(p_SoTcm, mass * self._g_W) - tau_joint_So)
-            wrenches[i, :3] = R_WS.T @ tau_contact_So
-            wrenches[i, 3:] = R_WS.T @ f_contact
-        return wrenches
+        bodies = self._body_indices
+        n = len(bodies)
+        R_WT = np.array([X_WB[b].GetAsMatrix34() for b in bodies])[:, :, :3]
+        # Rows alpha, a_To - g and w (the tip's angular velocity) in W, then
+        # re-expressed in T, where the tip's inertia is constant.
+        q_W = np.empty((n, 3, 3))
+        q_W[:, :2] = np.array([A_WB[b].get_coeffs() for b in bodies]).reshape(n, 2, 3)
+        q_W[:, 1] -= self._g_W
+        has_velocities = self.body_spatial_velocities_input.HasValue(context)
+        if has_velocities:
+            V_WB = self.body_spatial_velocities_input.Eval(context)
+            q_W[:, 2] = [V_WB[b].rotational() for b in bodies]
+        q_T = np.einsum("nji,nkj->nki", R_WT, q_W)
+        u = np.zeros((n, 12))
+        u[:, :6] = q_T[:, :2].reshape(n, 6)
+        if has_velocities:
+            # The velocity-product terms w x (I w) and m w x (w x c).
+            w, c = q_T[:, 2], self._p_TTcm
+            u[:, 6:9] = _cross(w, np.einsum("nij,nj->ni", self._I_Tcm, w))
+            u[:, 9:] = self._mass * (w * np.einsum("ni,ni->n", w, c)[:, np.newaxis]
+                                     - c * np.einsum("ni,ni->n", w, w)[:, np.newaxis])
+        F_joint = np.array([reactions[j].get_coeffs() for j in self._joint_indices])
+        return np.einsum("nij,nj->ni", self._K, u) - F_joint
 
     def _sample(self, context, discrete_state) -> None:
         n = len(self._tips)
@@ -225,7 +227,8 @@ class FingertipForceSensors(LeafSystem):
         bias = noise[:6 * n].reshape(n, 6)
         drift = noise[6 * n:12 * n].reshape(n, 6)
         count, seed = int(noise[-2]), int(noise[-1])
-        rng = np.random.default_rng([seed, 1, count])
+        # The noise of sample `count` is a pure function of (seed, count).
+        rng = self._noise.generator(seed, count)
         drift = step_drift(drift, self._config, self._config.period, rng)
         F_true = self.CalcTrueWrenches(context)
         reading = measure(F_true, self._config, bias=bias, drift=drift, rng=rng)
@@ -234,3 +237,37 @@ class FingertipForceSensors(LeafSystem):
         discrete_state.set_value(self._wrench_state, reading.ravel())
         discrete_state.set_value(self._noise_state, np.concatenate(
             [bias.ravel(), drift.ravel(), [count + 1.0, float(seed)]]))
+
+
+def _skew(v: np.ndarray) -> np.ndarray:
+    """The matrix [v]x with [v]x b = v x b."""
+    return np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
+
+
+def _tip_constants(M_TTo_T, X_TS: RigidTransform):
+    """A tip's mass m, centre of mass c = p_TTcm, central inertia I_Tcm (in
+    T), and K, the 6 x 12 map from u = [alpha; a_To - g; w x (I w);
+    m w x (w x c)] (in T) to the wrench [tau; f] about So, in S, that the
+    tip's motion needs besides gravity (Newton-Euler about Tcm, shifted to
+    So; gravity acts at Tcm). The contact wrench is K u less the joint's."""
+    m, c = M_TTo_T.get_mass(), np.asarray(M_TTo_T.get_com())
+    I = M_TTo_T.CalcRotationalInertia().ShiftToCenterOfMass(m, c).CopyToFullMatrix3()
+    C, D = _skew(c), _skew(c - X_TS.translation())  # D: from So to Tcm
+    eye, zero = np.eye(3), np.zeros((3, 3))
+    # f_e = m (a_To - g) - m [c]x alpha + m w x (w x c);
+    # tau_So = I alpha + w x (I w) + [d]x f_e.
+    L = np.block([[I - m * D @ C, m * D, eye, D],
+                  [-m * C, m * eye, zero, eye]])
+    R_ST = X_TS.rotation().matrix().T
+    return m, c, I, np.kron(np.eye(2), R_ST) @ L
+
+
+# The Levi-Civita symbol: a cross product over stacked vectors is one einsum,
+# far cheaper than np.cross for a handful of 3-vectors.
+_EPSILON = np.zeros((3, 3, 3))
+_EPSILON[[0, 1, 2], [1, 2, 0], [2, 0, 1]] = 1.0
+_EPSILON[[0, 2, 1], [2, 1, 0], [1, 0, 2]] = -1.0
+
+
+def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    return np.einsum("ijk,...j,...k->...i", _EPSILON, a, b)
