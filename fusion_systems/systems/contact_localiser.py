@@ -94,6 +94,12 @@ class ContactLocaliser(LeafSystem):
                 raise ValueError(
                     f"fingertip_infos: finger {tip.finger!r} needs a Sphere or "
                     f"Ellipsoid surface, got {tip.surface!r}")
+        groups = {}
+        for row, tip in enumerate(self._tips):
+            groups.setdefault(tip.surface, []).append(row)
+        self._surface_groups = [(surface, np.array(rows))
+                                for surface, rows in groups.items()]
+        self._p_ST = np.array([tip.surface.center for tip in self._tips])
         try:
             lookup = () if model_instance is None else (model_instance,)
             self._palm = plant.GetBodyByName(palm_body_name, *lookup)
@@ -131,22 +137,33 @@ class ContactLocaliser(LeafSystem):
         X_WB = self.body_poses_input.Eval(context)
         X_PW = X_WB[int(self._palm.index())].inverse()
         cfg = self._config
-        out = {k: [] for k in ("p_PC", "n_PC", "valid", "p_WC", "fingertip_p_PT",
-                               "torsion", "reasons")}
-        for tip, F_S in zip(self._tips, wrenches):
-            est = localise_contacts(F_S[np.newaxis], tip.surface,
+        n = len(self._tips)
+        p_SC, n_S = np.zeros((n, 3)), np.zeros((n, 3))
+        valid, torsion, reasons = np.zeros(n), np.zeros(n), [""] * n
+        # One vectorised solve per distinct surface (all tips usually share one).
+        for surface, rows in self._surface_groups:
+            est = localise_contacts(wrenches[rows], surface,
                                     friction_coefficient=cfg.friction_coefficient,
-                                    min_force=cfg.min_force)[0]
-            X_WS = X_WB[int(tip.body.index())] @ tip.X_TS
-            X_PS = X_PW @ X_WS
-            out["p_PC"].append(X_PS @ est.p_SC)
-            out["n_PC"].append(X_PS.rotation() @ est.n_S)
-            out["p_WC"].append(X_WS @ est.p_SC)
-            out["fingertip_p_PT"].append(X_PS @ np.asarray(tip.surface.center))
-            out["valid"].append(float(est.valid))
-            out["torsion"].append(est.torsion)
-            out["reasons"].append(est.reason)
-        out = {k: (tuple(v) if k == "reasons" else np.array(v)) for k, v in out.items()}
+                                    min_force=cfg.min_force)
+            p_SC[rows], n_S[rows] = est.p_SC, est.n_S
+            valid[rows], torsion[rows] = est.valid, est.torsion
+            for row, reason in zip(rows, est.reason):
+                reasons[row] = reason
+        X_WS = [X_WB[int(tip.body.index())] @ tip.X_TS for tip in self._tips]
+        R_WS = np.stack([X.rotation().matrix() for X in X_WS])
+        p_WS = np.stack([X.translation() for X in X_WS])
+        R_PW = X_PW.rotation().matrix()
+        p_WC = p_WS + np.einsum("nij,nj->ni", R_WS, p_SC)
+        p_WT = p_WS + np.einsum("nij,nj->ni", R_WS, self._p_ST)
+        out = {
+            "p_PC": (X_PW @ p_WC.T).T,
+            "n_PC": np.einsum("ij,njk,nk->ni", R_PW, R_WS, n_S),
+            "valid": valid,
+            "p_WC": p_WC,
+            "fingertip_p_PT": (X_PW @ p_WT.T).T,
+            "torsion": torsion,
+            "reasons": tuple(reasons),
+        }
         return out
 
     def _update(self, context, state) -> None:
