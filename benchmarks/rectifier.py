@@ -1,0 +1,489 @@
+"""Benchmark of the pose rectifier: the paper's LM, ours, and library solvers.
+
+For each object (the can and the YCB scans) and each case, seeded trials
+place four contacts where a grasp's fingertips would touch (the thumb on one
+side of the object's horizontal extent, three fingers opposite it at three
+heights, picked among the model's surface samples), add isotropic Gaussian
+noise of sigma = 0.27 mm per axis (the paper's sensor RMS) in the palm frame P,
+perturb the true pose X_PO, and give every solver the same model samples,
+contacts and initial pose.
+
+Cases:
+    paper_sim: initial errors like the paper's simulation (median initial
+        largest contact distance about 12 mm, mean about 7 mm).
+    paper_real: like its real test (mean initial distance about 4.9 cm).
+    The initial distances measured are reported in the JSON ("initial").
+
+Solvers:
+    paper: ``rectify_pose(method="paper")``, Section IV.
+    fast: ``rectify_pose(method="fast")`` (no contact normals).
+    scipy_lm: ``scipy.optimize.least_squares(method="lm")`` on the paper's
+        residual (eq. 5 in vector form, over the same eq. 2 regions, the same
+        quaternion parameterisation); its "iterations" are MINPACK's function
+        evaluations (the iterations are not exposed).
+    open3d_icp: Open3D's point-to-plane ICP of the contacts (source) onto the
+        model (target, with the model normals); ICP moves the contacts, so
+        X_PO = X_PO_init T^-1. Iterations are not exposed (null). Its
+        Gauss-Newton system is singular along the directions four contacts
+        leave free and it has no damping, so it can diverge.
+    open3d_icp_p2p: the same with point-to-point ICP (Open3D's SVD/Kabsch
+        step, which copes with free directions), for reference.
+
+Metrics (per trial; medians and 95th percentiles over trials):
+    distances: each contact's distance to the object's surface mesh
+        (``object_mesh``) at the fitted pose, the same measure for every
+        solver (not the solver's own estimate); success: mean <= 1 mm.
+    constrained pose error: the error that the contacts can see. With
+        xi = [w, v] = the rotation vector and translation of
+        X_PO_true^-1 X_PO_fit, a model point p moves by about w x p + v; the
+        error is the RMS of that displacement over the model points after
+        removing the best-fitting twist from the directions the noise-free
+        contacts leave free at the true pose (``unobservable``: e.g. a can's
+        rotation about, and sliding along, its axis):
+        min over n in N of sqrt(mean_p |(w - n_w) x p + (v - n_v)|^2).
+    ADD-S: the mean distance from each model point at the true pose to the
+        nearest model point at the fitted pose (1000 points subsampled).
+    time: wall time of one solve by ``time.perf_counter`` including region
+        building (reported also on its own); the one-off work per model (the
+        KD-tree and model index, Open3D's target cloud) is reported per
+        object under "one_off_ms". "median_cpu_time_ms" (``process_time``)
+        leaves out the time other processes held the CPU; the machine block
+        records the load average.
+
+Usage:
+    python benchmarks/rectifier.py [--trials 200] [--ycb-trials 20] [--seed 0]
+        [--json PATH] [--plot PATH] [--objects can,...] [--cases paper_sim]
+        [--tiny]
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import os
+import platform
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import scipy
+from pydrake.common.eigen_geometry import AngleAxis
+from pydrake.math import RigidTransform, RotationMatrix
+from scipy.optimize import least_squares
+
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+
+from fusion_systems.objects import OBJECT_NAMES, object_mesh, object_surface_points  # noqa: E402
+from fusion_systems.pose_fitting import RectifierOptions, model_index, rectify_pose  # noqa: E402
+from fusion_systems.pose_fitting.observability import unobservable_at  # noqa: E402
+from fusion_systems.pose_fitting.paper_lm import IDENTITY_X, x_to_transform  # noqa: E402
+from fusion_systems.pose_fitting.regions import build_regions, finger_offsets  # noqa: E402
+
+SOLVERS = ("paper", "fast", "scipy_lm", "open3d_icp", "open3d_icp_p2p")
+CONTACT_NOISE = 0.27e-3  # m, per axis
+SUCCESS_MEAN_DISTANCE = 1e-3  # m
+ADD_S_POINTS = 1000
+
+
+@dataclasses.dataclass(frozen=True)
+class Case:
+    """Initial-pose error: a rotation of ``rotation_sigma`` (rad, per axis of
+    a rotation vector) about the object's centre and a translation of
+    ``translation_sigma`` (m, per axis)."""
+
+    rotation_sigma: float
+    translation_sigma: float
+
+
+# Tuned so that the medians of the initial distances match the paper (see
+# the "initial" block of the JSON for what a run measured).
+CASES = {
+    "paper_sim": Case(rotation_sigma=np.radians(9.0), translation_sigma=10e-3),
+    "paper_real": Case(rotation_sigma=np.radians(15.0), translation_sigma=64e-3),
+}
+
+
+@dataclasses.dataclass
+class ObjectData:
+    name: str
+    points_O: np.ndarray
+    normals_O: np.ndarray
+    mesh: object
+    index: object
+    target_cloud: object
+    centre_O: np.ndarray
+    height: float
+    add_s_points_O: np.ndarray
+    gram: np.ndarray
+    one_off_ms: dict
+
+
+def load_object(name: str) -> ObjectData:
+    import open3d as o3d
+
+    points, normals = object_surface_points(name)
+    start = time.perf_counter()
+    index = model_index(points, normals)
+    index_ms = (time.perf_counter() - start) * 1e3
+    start = time.perf_counter()
+    cloud = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(points))
+    cloud.normals = o3d.utility.Vector3dVector(normals)
+    cloud_ms = (time.perf_counter() - start) * 1e3
+    rng = np.random.default_rng(12345)
+    subset = points[rng.choice(len(points), ADD_S_POINTS, replace=False)]
+    # Gram matrix of the twist -> point displacement map: mean A^T A with
+    # A = [-[p]x, I], so that xi^T G xi = mean |w x p + v|^2.
+    A = np.zeros((len(subset), 3, 6))
+    px, py, pz = subset.T
+    A[:, 0, 1], A[:, 0, 2] = pz, -py
+    A[:, 1, 0], A[:, 1, 2] = -pz, px
+    A[:, 2, 0], A[:, 2, 1] = py, -px
+    A[:, :, 3:] = np.eye(3)
+    gram = np.einsum("nij,nik->jk", A, A) / len(subset)
+    lower, upper = points.min(0), points.max(0)
+    return ObjectData(name=name, points_O=points, normals_O=normals,
+                      mesh=object_mesh(name), index=index, target_cloud=cloud,
+                      centre_O=(lower + upper) / 2, height=float(upper[2] - lower[2]),
+                      add_s_points_O=subset, gram=gram,
+                      one_off_ms={"model_index": index_ms, "open3d_cloud": cloud_ms})
+
+
+def grasp_contacts(obj: ObjectData, rng) -> np.ndarray:
+    """Four surface samples (in O) where a grasp's fingertips would touch.
+
+    A horizontal grasp direction u is drawn; the thumb touches the sample
+    farthest along -u in a thin band at mid-height, and the three fingers
+    the samples farthest along +u in bands at about 30, 50 and 70 % of the
+    height, spread sideways like fingers.
+    """
+    angle = rng.uniform(0, 2 * np.pi)
+    u = np.array([np.cos(angle), np.sin(angle), 0.0])
+    v = np.array([-u[1], u[0], 0.0])
+    relative = obj.points_O - obj.centre_O
+    along, side, z = relative @ u, relative @ v, obj.points_O[:, 2]
+    width = np.percentile(np.abs(side), 95)
+    targets = [(-1, 0.5, 0.0), (1, 0.3, 0.35), (1, 0.5, 0.0), (1, 0.7, -0.35)]
+    contacts = []
+    for sign, height, offset in targets:
+        z_target = (height + rng.normal(0, 0.03)) * obj.height
+        side_target = (offset + rng.normal(0, 0.05)) * width
+        band = 2e-3
+        while True:
+            near = np.flatnonzero((np.abs(z - z_target) < band)
+                                  & (np.abs(side - side_target) < band))
+            if len(near):
+                break
+            band *= 1.5
+        contacts.append(obj.points_O[near[np.argmax(sign * along[near])]])
+    return np.array(contacts)
+
+
+def random_rotation(rng, sigma: float) -> RotationMatrix:
+    w = rng.normal(0, sigma, 3)
+    angle = np.linalg.norm(w)
+    return RotationMatrix(AngleAxis(angle, w / angle)) if angle > 0 else RotationMatrix()
+
+
+def make_trial(obj: ObjectData, case: Case, rng):
+    """(X_PO_true, p_OC_true, p_PC, X_PO_init) of one trial."""
+    # The object about 10 cm in front of the palm, in any orientation.
+    X_PO_true = RigidTransform(random_rotation(rng, 10.0),
+                               [0.0, 0.0, 0.10] + rng.normal(0, 0.01, 3))
+    p_OC = grasp_contacts(obj, rng)
+    p_PC = X_PO_true.multiply(p_OC.T).T + rng.normal(0, CONTACT_NOISE, p_OC.shape)
+    R = random_rotation(rng, case.rotation_sigma)
+    c = obj.centre_O
+    perturbation = RigidTransform(R, c - R.multiply(c) + rng.normal(0, case.translation_sigma, 3))
+    return X_PO_true, p_OC, p_PC, X_PO_true.multiply(perturbation)
+
+
+def timed_solve(solver: str, obj: ObjectData, p_PC, X_PO_init, options):
+    """:func:`solve` and the CPU time it took (s): on a shared machine the
+    wall time also counts other processes' turns."""
+    start = time.process_time()
+    result = solve(solver, obj, p_PC, X_PO_init, options)
+    return result + (time.process_time() - start,)
+
+
+def solve(solver: str, obj: ObjectData, p_PC, X_PO_init, options):
+    """(X_PO, iterations or None, time_s, region_time_s, PoseFit or None)."""
+    if solver in ("paper", "fast"):
+        start = time.perf_counter()
+        fit = rectify_pose(obj.points_O, p_PC, X_PO_init, method=solver,
+                           normals_O=obj.normals_O, options=options)
+        elapsed = time.perf_counter() - start
+        regions = fit.time_regions_s if solver == "paper" else 0.0
+        return fit.X_PO, fit.iterations, elapsed, regions, fit
+    if solver == "scipy_lm":
+        start = time.perf_counter()
+        f_O = X_PO_init.inverse().multiply(p_PC.T).T
+        regions, _ = build_regions(obj.points_O, f_O, tree=obj.index.tree,
+                                   min_points=options.min_region_points,
+                                   initial_radius=options.initial_region_radius,
+                                   growth=options.region_growth)
+        region_time = time.perf_counter() - start
+        result = least_squares(finger_offsets, IDENTITY_X, method="lm",
+                               args=(f_O, regions))
+        elapsed = time.perf_counter() - start
+        T = x_to_transform(result.x)
+        return X_PO_init.multiply(T.inverse()), int(result.nfev), elapsed, region_time, None
+    if solver in ("open3d_icp", "open3d_icp_p2p"):
+        import open3d as o3d
+
+        reg = o3d.pipelines.registration
+        start = time.perf_counter()
+        source = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(
+            X_PO_init.inverse().multiply(p_PC.T).T))
+        extent = float(np.linalg.norm(obj.points_O.max(0) - obj.points_O.min(0)))
+        result = reg.registration_icp(
+            source, obj.target_cloud, extent, np.eye(4),
+            reg.TransformationEstimationPointToPlane() if solver == "open3d_icp"
+            else reg.TransformationEstimationPointToPoint(),
+            reg.ICPConvergenceCriteria(relative_fitness=1e-9, relative_rmse=1e-9,
+                                       max_iteration=100))
+        elapsed = time.perf_counter() - start
+        T = RigidTransform(np.asarray(result.transformation))
+        return X_PO_init.multiply(T.inverse()), None, elapsed, 0.0, None
+    raise ValueError(f"unknown solver {solver!r}")
+
+
+def constrained_error(obj: ObjectData, X_PO_true, X_PO_fit, free) -> float:
+    """See the module docstring (m)."""
+    X_err = X_PO_true.inverse().multiply(X_PO_fit)
+    aa = X_err.rotation().ToAngleAxis()
+    xi = np.concatenate([aa.angle() * aa.axis(), X_err.translation()])
+    G = obj.gram
+    if len(free):
+        N = free.T
+        coefficients = np.linalg.lstsq(N.T @ G @ N, N.T @ G @ xi, rcond=None)[0]
+        xi = xi - N @ coefficients
+    return float(np.sqrt(max(xi @ G @ xi, 0.0)))
+
+
+def add_s(obj: ObjectData, X_PO_true, X_PO_fit) -> float:
+    """See the module docstring (m)."""
+    X_fit_true = X_PO_fit.inverse().multiply(X_PO_true)
+    distances, _ = obj.index.tree.query(X_fit_true.multiply(obj.add_s_points_O.T).T)
+    return float(np.mean(distances))
+
+
+def surface_distances(obj: ObjectData, p_O: np.ndarray) -> np.ndarray:
+    import trimesh
+
+    return trimesh.proximity.closest_point(obj.mesh, p_O)[1]
+
+
+def run_case(obj: ObjectData, case_name: str, trials: int, seed: int,
+             solvers, options, paper_options):
+    """Per-solver lists of trial metrics, and the initial distances."""
+    rng = np.random.default_rng([seed, OBJECT_NAMES.index(obj.name),
+                                 list(CASES).index(case_name)])
+    case = CASES[case_name]
+    rows = {s: {"time": [], "cpu_time": [], "region": [], "iterations": [], "constrained": [],
+                "add_s": [], "p_O": []} for s in solvers}
+    initial_p_O, example = [], None
+    for _ in range(trials):
+        X_true, p_OC, p_PC, X_init = make_trial(obj, case, rng)
+        free = unobservable_at(obj.index, p_OC, threshold=options.unobservable_threshold)
+        initial_p_O.append(X_init.inverse().multiply(p_PC.T).T)
+        for solver in solvers:
+            X_fit, iterations, elapsed, region_time, fit, cpu_time = timed_solve(
+                solver, obj, p_PC, X_init, paper_options if solver == "paper" else options)
+            row = rows[solver]
+            row["time"].append(elapsed)
+            row["cpu_time"].append(cpu_time)
+            row["region"].append(region_time)
+            row["iterations"].append(iterations)
+            row["constrained"].append(constrained_error(obj, X_true, X_fit, free))
+            row["add_s"].append(add_s(obj, X_true, X_fit))
+            row["p_O"].append(X_fit.inverse().multiply(p_PC.T).T)
+            if solver == "paper" and example is None:
+                example = fit
+    n_contacts = 4
+    initial = surface_distances(obj, np.vstack(initial_p_O)).reshape(trials, n_contacts)
+    for solver in solvers:
+        d = surface_distances(obj, np.vstack(rows[solver].pop("p_O")))
+        rows[solver]["distances"] = d.reshape(trials, n_contacts)
+    return rows, initial, example
+
+
+def summarise(rows: dict) -> dict:
+    mean = rows["distances"].mean(axis=1) * 1e3
+    largest = rows["distances"].max(axis=1) * 1e3
+    times = np.array(rows["time"]) * 1e3
+    iterations = [i for i in rows["iterations"] if i is not None]
+    return {
+        "trials": int(len(mean)),
+        "success_rate": float(np.mean(mean <= SUCCESS_MEAN_DISTANCE * 1e3)),
+        "median_final_mean_distance_mm": float(np.median(mean)),
+        "p95_final_mean_distance_mm": float(np.percentile(mean, 95)),
+        "median_final_max_distance_mm": float(np.median(largest)),
+        "median_iterations": float(np.median(iterations)) if iterations else None,
+        "median_time_ms": float(np.median(times)),
+        "p95_time_ms": float(np.percentile(times, 95)),
+        "median_cpu_time_ms": float(np.median(rows["cpu_time"]) * 1e3),
+        "median_region_time_ms": float(np.median(rows["region"]) * 1e3),
+        "median_constrained_pose_error_mm": float(np.median(rows["constrained"]) * 1e3),
+        "median_add_s_mm": float(np.median(rows["add_s"]) * 1e3),
+    }
+
+
+def summarise_initial(initial: np.ndarray) -> dict:
+    return {"median_initial_mean_distance_mm": float(np.median(initial.mean(1)) * 1e3),
+            "median_initial_max_distance_mm": float(np.median(initial.max(1)) * 1e3)}
+
+
+def merge(parts: list[dict]) -> dict:
+    merged = {}
+    for part in parts:
+        for key, value in part.items():
+            if isinstance(value, np.ndarray):
+                merged[key] = np.vstack([merged[key], value]) if key in merged else value
+            else:
+                merged.setdefault(key, []).extend(value)
+    return merged
+
+
+def plot_fig4(fit, path: Path, tolerance: float) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    figure, axes = plt.subplots(figsize=(6, 4))
+    for finger in range(fit.history.shape[1]):
+        axes.plot(fit.history[:, finger] * 1e3, marker=".", label=f"finger {finger + 1}")
+    axes.axhline(tolerance * 1e3, color="k", linestyle="--", label="tolerance")
+    axes.set_xlabel("iteration")
+    axes.set_ylabel("distance to the object (mm)")
+    axes.set_title("paper method, one paper_sim trial (can)")
+    axes.legend()
+    figure.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    figure.savefig(path, dpi=120)
+    plt.close(figure)
+
+
+def machine() -> dict:
+    # The load average says how much the other processes on the machine
+    # slowed the timings down.
+    return {"platform": platform.platform(), "processor": platform.processor(),
+            "cpu_count": os.cpu_count(), "load_average_1_5_15": list(os.getloadavg()),
+            "python": platform.python_version(),
+            "numpy": np.__version__, "scipy": scipy.__version__}
+
+
+def print_table(title: str, cases: dict, initial: dict) -> None:
+    print(f"\n{title}")
+    header = (f"{'case':<11}{'solver':<15}{'n':>5}{'succ%':>7}{'mean mm':>9}{'p95':>9}"
+              f"{'max mm':>9}{'iter':>6}{'ms':>8}{'p95 ms':>8}{'cpu ms':>8}{'reg ms':>8}"
+              f"{'cpe mm':>9}{'ADD-S':>9}")
+    print(header)
+    print("-" * len(header))
+    for case, solvers in cases.items():
+        start = initial[case]
+        print(f"{case:<11}{'(initial)':<15}{'':>5}{'':>7}"
+              f"{start['median_initial_mean_distance_mm']:>9.2f}{'':>9}"
+              f"{start['median_initial_max_distance_mm']:>9.2f}")
+        for solver, s in solvers.items():
+            iterations = "-" if s["median_iterations"] is None else f"{s['median_iterations']:.0f}"
+            print(f"{'':<11}{solver:<15}{s['trials']:>5}{100 * s['success_rate']:>7.1f}"
+                  f"{s['median_final_mean_distance_mm']:>9.3f}"
+                  f"{s['p95_final_mean_distance_mm']:>9.2f}"
+                  f"{s['median_final_max_distance_mm']:>9.3f}{iterations:>6}"
+                  f"{s['median_time_ms']:>8.2f}{s['p95_time_ms']:>8.2f}"
+                  f"{s['median_cpu_time_ms']:>8.2f}"
+                  f"{s['median_region_time_ms']:>8.2f}"
+                  f"{s['median_constrained_pose_error_mm']:>9.3f}"
+                  f"{s['median_add_s_mm']:>9.2f}")
+
+
+def main(argv=None) -> dict:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("--trials", type=int, default=200,
+                        help="trials per case for the can (default 200)")
+    parser.add_argument("--ycb-trials", type=int, default=20,
+                        help="trials per case for each YCB object (default 20: the "
+                             "paper's method takes ~0.3 s a solve in paper_real)")
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--json", type=Path, help="write the results here")
+    parser.add_argument("--plot", type=Path, help="write a Fig. 4-like PNG here")
+    parser.add_argument("--objects", default=",".join(OBJECT_NAMES),
+                        help="comma-separated object names (default: all)")
+    parser.add_argument("--cases", default=",".join(CASES),
+                        help="comma-separated cases (default: all)")
+    parser.add_argument("--solvers", default=",".join(SOLVERS),
+                        help="comma-separated solvers (default: all)")
+    parser.add_argument("--tiny", action="store_true",
+                        help="a quick run: 3 trials, the can only")
+    args = parser.parse_args(argv)
+    objects = ["can"] if args.tiny else [o for o in args.objects.split(",") if o]
+    cases = [c for c in args.cases.split(",") if c]
+    solvers = [s for s in args.solvers.split(",") if s]
+    for name, allowed, values in (("--objects", OBJECT_NAMES, objects),
+                                  ("--cases", tuple(CASES), cases),
+                                  ("--solvers", SOLVERS, solvers)):
+        unknown = sorted(set(values) - set(allowed))
+        if unknown:
+            parser.error(f"{name}: unknown {unknown}; choose from {list(allowed)}")
+    trials = 3 if args.tiny else args.trials
+    ycb_trials = trials if args.tiny else args.ycb_trials
+    options = RectifierOptions()
+    # The paper's method iterates until its 2.5 mm tolerance; the same options.
+    paper_options = options
+
+    per_object, pooled_rows, pooled_initial, example = {}, {}, {}, None
+    for name in objects:
+        obj = load_object(name)
+        n = trials if name == "can" else ycb_trials
+        entry = {"trials_per_case": n, "one_off_ms": obj.one_off_ms,
+                 "cases": {}, "initial": {}}
+        for case in cases:
+            started = time.perf_counter()
+            rows, initial, fit = run_case(obj, case, n, args.seed, solvers,
+                                          options, paper_options)
+            if fit is not None and name == "can" and case == "paper_sim" and example is None:
+                example = fit
+            entry["cases"][case] = {s: summarise(rows[s]) for s in solvers}
+            entry["initial"][case] = summarise_initial(initial)
+            for s in solvers:
+                pooled_rows.setdefault(case, {}).setdefault(s, []).append(rows[s])
+            pooled_initial.setdefault(case, []).append(initial)
+            print(f"[{name} {case}: {n} trials in {time.perf_counter() - started:.1f} s]",
+                  flush=True)
+        per_object[name] = entry
+        print_table(f"{name} ({n} trials per case; distances are medians over trials)",
+                    entry["cases"], entry["initial"])
+
+    results = {
+        "cases": {case: {s: summarise(merge(parts)) for s, parts in by_solver.items()}
+                  for case, by_solver in pooled_rows.items()},
+        "initial": {case: summarise_initial(np.vstack(parts))
+                    for case, parts in pooled_initial.items()},
+        "objects": per_object,
+        "config": {"seed": args.seed, "contact_noise_m": CONTACT_NOISE,
+                   "success_mean_distance_m": SUCCESS_MEAN_DISTANCE,
+                   "cases": {k: dataclasses.asdict(v) for k, v in CASES.items()},
+                   "options": dataclasses.asdict(options)},
+        "machine": machine(),
+    }
+    if len(objects) > 1:
+        print_table(f"all objects pooled ({', '.join(objects)})",
+                    results["cases"], results["initial"])
+    if args.json:
+        args.json.parent.mkdir(parents=True, exist_ok=True)
+        args.json.write_text(json.dumps(results, indent=2))
+        print(f"wrote {args.json}")
+    if args.plot:
+        if example is None:
+            print("no plot: it needs the can, paper_sim and the paper solver")
+        else:
+            plot_fig4(example, args.plot, paper_options.tolerance)
+            print(f"wrote {args.plot}")
+    return results
+
+
+if __name__ == "__main__":
+    main()

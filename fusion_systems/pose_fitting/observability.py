@@ -1,0 +1,92 @@
+"""Which motions of the object the contacts pin down, and which they leave free.
+
+Motions are twists [w, v] in O about O's origin: a small rotation w (rad)
+and translation v (m) of the contacts relative to the object (the object's
+own motion is the opposite twist; the free subspace is the same). Rotations
+are scaled by the model's radius L, so that "small" compares like lengths.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.linalg import lapack
+
+# The Levi-Civita symbol: cross products of stacked 3-vectors in one einsum,
+# several times cheaper than np.cross on the few rows a grasp has.
+_LEVI_CIVITA = np.zeros((3, 3, 3))
+_LEVI_CIVITA[0, 1, 2] = _LEVI_CIVITA[1, 2, 0] = _LEVI_CIVITA[2, 0, 1] = 1.0
+_LEVI_CIVITA[0, 2, 1] = _LEVI_CIVITA[2, 1, 0] = _LEVI_CIVITA[1, 0, 2] = -1.0
+
+
+def cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Row-wise a x b of (M, 3) arrays."""
+    return np.einsum("ijk,aj,ak->ai", _LEVI_CIVITA, a, b)
+
+
+def eigh(H: np.ndarray):
+    """(eigenvalues ascending, eigenvectors as columns) of a symmetric H, by
+    LAPACK's dsyevd directly (numpy's wrapper costs more than a 6 x 6 solve)."""
+    eigenvalues, vectors, info = lapack.dsyevd(H)
+    if info != 0:
+        raise np.linalg.LinAlgError(f"dsyevd failed with info {info}")
+    return eigenvalues, vectors
+
+
+def contact_rows(p_O: np.ndarray, m_O: np.ndarray) -> np.ndarray:
+    """Jacobian rows of point-to-plane residuals m . (p - s) with respect to
+    a twist [w, v] applied to the points p: [p x m, m]."""
+    return np.concatenate([cross(p_O, m_O), m_O], axis=1)
+
+
+def normal_rows(m_O: np.ndarray, n_O: np.ndarray) -> np.ndarray:
+    """Jacobian (3M, 6) of the normal residuals m x n with respect to the
+    twist rotating the contact normals n (m held fixed): d(m x (w x n))/dw =
+    -[m]x [n]x, and 0 for the translation."""
+    rows = np.zeros((len(m_O), 3, 6))
+    rows[:, :, :3] = -(_hat(m_O) @ _hat(n_O))
+    return rows.reshape(-1, 6)
+
+
+def _hat(v: np.ndarray) -> np.ndarray:
+    hat = np.zeros((len(v), 3, 3))
+    hat[:, 0, 1], hat[:, 0, 2] = -v[:, 2], v[:, 1]
+    hat[:, 1, 0], hat[:, 1, 2] = v[:, 2], -v[:, 0]
+    hat[:, 2, 0], hat[:, 2, 1] = -v[:, 1], v[:, 0]
+    return hat
+
+
+def scaled_hessian(J: np.ndarray, radius: float, weights=None) -> np.ndarray:
+    """J^T W J in the coordinates (L w, v)."""
+    Js = J.copy()
+    Js[:, :3] /= radius
+    if weights is not None:
+        return Js.T @ (Js * weights[:, None])
+    return Js.T @ Js
+
+
+def free_directions(H_scaled: np.ndarray, radius: float,
+                    threshold: float) -> np.ndarray:
+    """(k, 6) twists [w, v] spanning the eigenvectors of ``H_scaled`` whose
+    eigenvalues are below ``threshold`` times the largest."""
+    return free_from_eigen(*eigh(H_scaled), radius, threshold)
+
+
+def free_from_eigen(eigenvalues, vectors, radius: float, threshold: float) -> np.ndarray:
+    """:func:`free_directions` from an eigendecomposition already made."""
+    free = eigenvalues <= threshold * max(eigenvalues[-1], 0.0)
+    directions = vectors[:, free].T.copy()
+    directions[:, :3] /= radius
+    return directions
+
+
+def unobservable_at(index, p_O: np.ndarray, *, n_O=None, normal_weight=0.0,
+                    threshold: float = 1e-4) -> np.ndarray:
+    """The free twists of contacts ``p_O`` (in O) on ``index``'s model, with
+    the contact-normal rows when ``n_O`` is given. The rows are taken at the
+    contacts' nearest model points, so that contacts still off the surface
+    (the paper's method stops at 2.5 mm) are judged by the surface they meet."""
+    _, s, m = index.nearest(p_O)
+    J = contact_rows(s, m)
+    if n_O is not None and normal_weight > 0:
+        J = np.vstack([J, normal_weight * normal_rows(m, n_O)])
+    return free_directions(scaled_hessian(J, index.radius), index.radius, threshold)

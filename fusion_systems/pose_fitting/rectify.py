@@ -1,0 +1,67 @@
+"""The rectifier's entry point: :func:`rectify_pose`."""
+
+from __future__ import annotations
+
+import time
+
+from pydrake.math import RigidTransform
+
+from fusion_systems.pose_fitting.fast import fit_fast
+from fusion_systems.pose_fitting.model_index import model_index
+from fusion_systems.pose_fitting.paper_lm import fit_paper
+from fusion_systems.pose_fitting.result import PoseFit, RectifierOptions
+from fusion_systems.pose_fitting.validation import (
+    check_contacts, check_normals, check_obstacles, check_pose)
+
+METHODS = ("fast", "paper")
+
+
+def rectify_pose(model_points_O, p_PC, X_PO_init: RigidTransform, *,
+                 method: str = "fast", n_PC=None, normals_O=None,
+                 options: RectifierOptions | None = None,
+                 obstacles_P=None) -> PoseFit:
+    """Rectifies the pose of a grasped object so its surface meets the contacts.
+
+    Args:
+        model_points_O: (N, 3) model points in the object frame O (m).
+        p_PC: (M, 3) contact locations in the palm frame P (m), M >= 2.
+        X_PO_init: The initial (vision) estimate of the object's pose in P.
+        method: "paper" (Section IV of Bimbo et al., faithfully) or "fast"
+            (ours: robust point-to-plane LM on SE(3); see ``fast.py``).
+        n_PC: Optional (M, 3) unit contact normals in P, out of the fingertip
+            into the object ("fast" only; ignored by "paper").
+        normals_O: Optional (N, 3) unit outward model normals; estimated (and
+            cached with the model's KD-tree) when absent.
+        options: :class:`RectifierOptions`; defaults when None.
+        obstacles_P: Optional (K, 3) centres in P of spheres of radius
+            ``options.obstacle_radius`` that the object must not penetrate
+            (fingertips not in contact; "fast" only).
+
+    Returns:
+        A :class:`PoseFit`.
+
+    Raises:
+        ValueError: naming the argument, for fewer than 2 contacts, NaN or
+            inf, an empty or degenerate model, mismatched shapes, normals that
+            are not unit length, or an unknown method.
+    """
+    if method not in METHODS:
+        raise ValueError(f"method must be one of {METHODS}, got {method!r}")
+    if options is None:
+        options = RectifierOptions()
+    elif not isinstance(options, RectifierOptions):
+        raise ValueError("options must be a RectifierOptions, got "
+                         f"{type(options).__name__}")
+    contacts = check_contacts(p_PC)
+    check_pose(X_PO_init)
+    contact_normals = (None if n_PC is None
+                       else check_normals(n_PC, "n_PC", len(contacts)))
+    obstacles = check_obstacles(obstacles_P)
+    start = time.perf_counter()
+    index = model_index(model_points_O, normals_O)
+    time_lookup = time.perf_counter() - start
+    if method == "paper":
+        return fit_paper(index, contacts, X_PO_init, options=options)
+    return fit_fast(index, contacts, X_PO_init, n_PC=contact_normals,
+                    obstacles_P=obstacles, options=options,
+                    time_lookup_s=time_lookup)

@@ -1,0 +1,80 @@
+"""Input checks of the rectifier: each raises ValueError naming the argument."""
+
+from __future__ import annotations
+
+import numpy as np
+from pydrake.math import RigidTransform
+
+MIN_MODEL_POINTS = 10
+MIN_CONTACTS = 2  # the paper's minimum
+UNIT_TOLERANCE = 1e-3
+
+
+def _as_points(value, name: str, rows: int | None = None) -> np.ndarray:
+    try:
+        array = np.asarray(value, dtype=float)
+    except (TypeError, ValueError) as error:
+        raise ValueError(f"{name} must be an (N, 3) array of floats: {error}") from None
+    if array.ndim != 2 or array.shape[1] != 3:
+        raise ValueError(f"{name} must have shape (N, 3), got {array.shape}")
+    if rows is not None and len(array) != rows:
+        raise ValueError(f"{name} must have {rows} rows (one per "
+                         f"{'contact' if name != 'normals_O' else 'model point'}), "
+                         f"got {len(array)}")
+    if not np.all(np.isfinite(array)):
+        raise ValueError(f"{name} must be finite, found NaN or inf")
+    return array
+
+
+def check_model(model_points_O) -> np.ndarray:
+    """A finite (N, 3) cloud of at least 10 points not all on one line."""
+    points = _as_points(model_points_O, "model_points_O")
+    if len(points) < MIN_MODEL_POINTS:
+        raise ValueError(f"model_points_O must hold at least {MIN_MODEL_POINTS} "
+                         f"points, got {len(points)}")
+    centred = points - points.mean(axis=0)
+    spread = np.sqrt(np.maximum(np.linalg.eigvalsh(centred.T @ centred), 0.0))
+    if spread[-1] == 0 or spread[-2] <= 1e-6 * spread[-1]:
+        raise ValueError("model_points_O is degenerate: all points coincide or "
+                         "lie on one line")
+    return points
+
+
+def check_normals(normals, name: str, rows: int) -> np.ndarray:
+    """Finite unit normals, one per row of the points they belong to."""
+    array = _as_points(normals, name, rows)
+    error = np.abs(np.linalg.norm(array, axis=1) - 1.0)
+    if np.any(error > UNIT_TOLERANCE):
+        worst = int(np.argmax(error))
+        raise ValueError(f"{name} must be unit vectors (within {UNIT_TOLERANCE}); "
+                         f"row {worst} has length {np.linalg.norm(array[worst]):.6g}")
+    return array
+
+
+def check_contacts(p_PC) -> np.ndarray:
+    """Finite (M, 3) contacts, at least two of them."""
+    contacts = _as_points(p_PC, "p_PC")
+    if len(contacts) < MIN_CONTACTS:
+        raise ValueError(f"p_PC must hold at least {MIN_CONTACTS} contacts "
+                         f"(the method's minimum), got {len(contacts)}")
+    return contacts
+
+
+def check_pose(X_PO_init) -> RigidTransform:
+    """A RigidTransform with a finite translation and rotation."""
+    if not isinstance(X_PO_init, RigidTransform):
+        raise ValueError("X_PO_init must be a pydrake RigidTransform, got "
+                         f"{type(X_PO_init).__name__}")
+    if not np.all(np.isfinite(X_PO_init.GetAsMatrix4())):
+        raise ValueError("X_PO_init must be finite, found NaN or inf")
+    return X_PO_init
+
+
+def check_obstacles(obstacles_P) -> np.ndarray:
+    """Finite (K, 3) sphere centres in P (K may be 0)."""
+    if obstacles_P is None:
+        return np.zeros((0, 3))
+    array = np.asarray(obstacles_P, dtype=float)
+    if array.size == 0:
+        return np.zeros((0, 3))
+    return _as_points(array, "obstacles_P")
