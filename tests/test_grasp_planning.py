@@ -8,6 +8,7 @@ from fusion_systems import hand
 from fusion_systems.grasping import (HandArmKinematics, object_shape, palm_axes_for,
                                      palm_rotation, place_target, plan_side_grasp)
 from fusion_systems.grasping.poses import PINCH_DEPTH
+from conftest import needs_shared_data
 
 
 @pytest.fixture(scope="module")
@@ -31,6 +32,7 @@ def test_side_grasp_of_the_can_faces_it_from_the_base():
                                [0.07, 0, 0], atol=1e-12)
 
 
+@needs_shared_data
 def test_side_grasp_keeps_palm_off_a_deep_box():
     # The cracker box turned so that its 72 mm side is across the pinch.
     X_WO = RigidTransform(RotationMatrix.MakeZRotation(np.pi / 2), [0.5, 0.0, 0.0])

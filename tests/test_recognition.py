@@ -4,9 +4,10 @@ from pydrake.math import RigidTransform, RollPitchYaw
 
 from conftest import needs_shared_data
 from fusion_systems.vision.depth_noise import add_depth_noise
-from fusion_systems.vision.recognition import recognise
+from fusion_systems.vision.recognition import (STATUS_GEOMETRY, RecognitionOptions,
+                                               recognise)
 from fusion_systems.vision.reference_model import build_reference_model
-from fusion_systems.vision.scene import render_scene
+from fusion_systems.vision.scene import Occluder, render_scene
 
 X_WO_CAN = RigidTransform(RollPitchYaw(0.0, 0.0, 0.4), [0.51, 0.02, 0.0])
 
@@ -83,3 +84,52 @@ def test_featureless_images_fail_with_a_status(can_model, can_view):
     assert no_depth.status == "no depth"
     with pytest.raises(ValueError, match="models"):
         recognise(view.rgb, view.depth, view.intrinsics, [], X_WC=view.X_WC)
+
+
+def _few_features(view) -> np.ndarray:
+    """The view with the can's texture painted over except one band, a
+    fifth of its height: about six matches, four of them RANSAC inliers."""
+    mask = view.mask_of("can")
+    rows = np.nonzero(mask)[0]
+    top = rows.min() + int(0.4 * np.ptp(rows))
+    hide = mask.copy()
+    hide[top:top + int(0.2 * np.ptp(rows))] = False
+    rgb = view.rgb.copy()
+    rgb[hide] = 128
+    return rgb
+
+
+def test_few_features_are_rescued_by_geometry(can_model, can_view):
+    view = can_view
+    rgb = _few_features(view)
+    depth = add_depth_noise(view.depth, focal_length=view.intrinsics.fx, rng=0)
+    plain = recognise(rgb, depth, view.intrinsics, [can_model], X_WC=view.X_WC,
+                      options=RecognitionOptions(rescue=False))
+    assert plain.status == "too few inliers"
+    result = recognise(rgb, depth, view.intrinsics, [can_model], X_WC=view.X_WC)
+    assert result.success and result.status == STATUS_GEOMETRY
+    assert result.model_name == "can"
+    assert 3 <= result.confidence < RecognitionOptions().min_inliers
+    assert np.linalg.norm(result.translation_W - X_WO_CAN.translation()) < 0.003
+    R_err = X_WO_CAN.rotation().inverse() @ result.X_WO.rotation()
+    assert np.degrees(R_err.ToAngleAxis().angle()) < 3.0
+    assert result.depth_fitness >= RecognitionOptions().rescue_min_depth_fitness
+
+
+def test_rescue_does_not_take_a_similar_shape_for_the_model(can_model, can_view):
+    # A depth check no pose passes sends every feature pose to the rescue:
+    # the can's own depth is rescued, the depth of a square box as wide as
+    # the can (which the depth check's 8 mm tolerance can pass) is not.
+    options = RecognitionOptions(min_depth_fitness=1.0)
+    view = can_view
+    own = recognise(view.rgb, view.depth, view.intrinsics, [can_model],
+                    X_WC=view.X_WC, options=options)
+    assert own.status == STATUS_GEOMETRY
+    for yaw in (0.0, 0.8):
+        box = Occluder("box", (0.066, 0.066, 0.115), RigidTransform(
+            RollPitchYaw(0.0, 0.0, yaw), X_WO_CAN.translation() + [0.0, 0.0, 0.0575]))
+        depth = render_scene([], extra=[box]).depth
+        result = recognise(view.rgb, depth, view.intrinsics, [can_model],
+                           X_WC=view.X_WC, options=options)
+        assert "rescue" in result.times_s
+        assert not result.success and result.X_WO is None

@@ -1,4 +1,4 @@
-"""Per-model work done once: the KD-tree, normals and scale of a model cloud.
+"""Per-model work done once: the KD-trees, normals and scale of a model cloud.
 
 :func:`model_index` caches its result (a small LRU of the last few models)
 keyed on the arrays' identity, shape, data pointer and a checksum of a strided
@@ -33,7 +33,8 @@ class ModelIndex:
         points_O: (N, 3) model points in O.
         normals_O: (N, 3) unit normals, outward (given, or estimated by
             Open3D and oriented away from the centroid).
-        tree: cKDTree over ``points_O``.
+        tree: cKDTree over ``points_O`` (the fast method's own queries use
+            Open3D's search over the same points; see :meth:`nearest_rows`).
         radius: RMS distance of the points from their centroid (m): the
             length that makes rotations and translations comparable.
         spacing: Median distance between neighbouring samples (m).
@@ -48,15 +49,25 @@ class ModelIndex:
     centre: np.ndarray
 
     def __post_init__(self):
-        # Points and normals side by side: one gather per query, not two.
-        object.__setattr__(self, "_table", np.hstack([self.points_O, self.normals_O]))
+        # Points and normals side by side: one gather per query, not two. The
+        # normals' x and y are repeated after them ("wrapped", for the fast
+        # method's cross products; see fast.py).
+        object.__setattr__(self, "_table", np.hstack(
+            [self.points_O, self.normals_O, self.normals_O[:, :2]]))
+        object.__setattr__(self, "_search", _NearestSearch(self.points_O))
 
     def nearest(self, p_O: np.ndarray):
         """Nearest model point of each row of ``p_O``: (indices, points,
         normals), one vectorised query."""
         _, index = self.tree.query(p_O)
         rows = self._table[index]
-        return index, rows[:, :3], rows[:, 3:]
+        return index, rows[:, :3], rows[:, 3:6]
+
+    def nearest_rows(self, p_O: np.ndarray) -> np.ndarray:
+        """(M, 8) rows [point, normal, normal_x, normal_y] of the nearest
+        model point of each row of ``p_O`` (finite, M >= 1): :meth:`nearest`
+        at about half the cost, for the fast method's loop."""
+        return self._table[self._search(p_O)]
 
     def surface_distances(self, p_O: np.ndarray) -> np.ndarray:
         """Distances (m) of ``p_O`` to the surface the samples describe: to
@@ -64,6 +75,29 @@ class ModelIndex:
         three sample spacings (so far points are not measured as on-plane)."""
         _, s, m = self.nearest(p_O)
         return plane_distances(p_O, s, m, self.spacing)
+
+
+class _NearestSearch:
+    """Exact nearest neighbours by Open3D's KD-tree (nanoflann).
+
+    It returns the same neighbours as ``cKDTree.query``, but for the handful
+    of contacts of a grasp a query costs about half as much: cKDTree's cost
+    there is its Python-level argument handling (~25 us a call on this
+    machine), not the search (~1 us a point). Inputs are not checked (the
+    fast method's are finite by construction).
+    """
+
+    def __init__(self, points: np.ndarray):
+        import open3d as o3d  # imported here: it takes a second or so
+
+        self._from_numpy = o3d.core.Tensor.from_numpy
+        self._search = o3d.core.nns.NearestNeighborSearch(o3d.core.Tensor(points))
+        if not self._search.knn_index():
+            raise RuntimeError("Open3D could not build the nearest-neighbour index")
+
+    def __call__(self, p: np.ndarray) -> np.ndarray:
+        query = self._from_numpy(np.ascontiguousarray(p, dtype=np.float64))
+        return self._search.knn_search(query, 1)[0].numpy()[:, 0]
 
 
 def plane_distances(p, s, m, spacing: float) -> np.ndarray:

@@ -23,7 +23,17 @@
 5. verification: where the depth image sees the model's surface at the
    final pose, it must agree with it (``depth_consistency``; occluders in
    front are allowed), which rejects the rare RANSAC pose built on a
-   handful of coincidental matches.
+   handful of coincidental matches;
+6. rescue by geometry, when a view has few distinctive features (the
+   mustard bottle's plain back, a small can behind fingers): a pose from
+   ``rescue_min_inliers`` to ``min_inliers`` RANSAC inliers, or one that
+   failed the depth check, is refit jointly to its matches and the
+   object's depth points (``_joint_fit``), and kept, with the status
+   ``STATUS_GEOMETRY`` and the number of agreeing matches as confidence,
+   only if enough matches agree with it to within 3 mm, the model surface
+   explains the depth points around it and the depth check passes with a
+   stricter threshold.  The model is still the one the features chose:
+   geometry alone does not tell the similar cans apart.
 
 The pose goes into W through the calibrated camera pose: ``X_WO = X_WC X_CO``.
 """
@@ -40,12 +50,14 @@ import numpy as np
 import open3d as o3d
 from pydrake.math import RigidTransform, RotationMatrix
 from scipy.optimize import least_squares
+from scipy.spatial import cKDTree
 
 from fusion_systems.model_store.record import ObjectModel
 from fusion_systems.vision.camera import CameraIntrinsics, backproject, depth_to_points
 from fusion_systems.vision.features import extract_sift
 
 STATUS_OK = "ok"
+STATUS_GEOMETRY = "recognised by geometry (few features)"
 
 
 @dataclasses.dataclass(frozen=True)
@@ -73,6 +85,26 @@ class RecognitionOptions:
             fails ("inconsistent with depth").
         depth_tolerance: depth agreement tolerance of that check.
         upsample_below: see ``detect_features``.
+        rescue: whether a feature pose that fails (fewer than
+            ``min_inliers`` inliers, or inconsistent with depth) is given a
+            second chance by geometry (stage 6 of the module docstring).
+        rescue_min_inliers: the fewest RANSAC inliers a rescue starts from,
+            and the fewest matches that must agree with the rescued pose.
+        rescue_fit_thresholds: the depth points' correspondence distances of
+            the rescue's coarse-to-fine joint fit (its basin: a few-match
+            RANSAC pose is often a centimetre and several degrees off).
+        rescue_inlier_threshold: a match agrees with the rescued pose
+            within this distance (the lifted keypoints' noise is about
+            1 mm).
+        rescue_min_depth_fitness: the (stricter) ``depth_consistency`` a
+            rescued pose needs, with ``rescue_tolerance``.
+        rescue_min_fitness: the fraction of the depth points near the
+            rescued model that its surface must explain within
+            ``rescue_tolerance`` (fingers in front of the object lower it).
+        rescue_tolerance: the depth agreement tolerance of the rescue's
+            checks, half ``depth_tolerance`` (the rescued fits' RMS
+            distance is about 1 mm), so that a similar shape (a square
+            box as wide as the can) does not pass for the model.
         seed: seed of Open3D's RANSAC.
     """
 
@@ -90,6 +122,13 @@ class RecognitionOptions:
     min_depth_fitness: float = 0.8
     upsample_below: int = 200
     depth_tolerance: float = 0.008
+    rescue: bool = True
+    rescue_min_inliers: int = 3
+    rescue_fit_thresholds: tuple[float, ...] = (0.02, 0.008)
+    rescue_inlier_threshold: float = 0.003
+    rescue_min_depth_fitness: float = 0.9
+    rescue_min_fitness: float = 0.6
+    rescue_tolerance: float = 0.004
     seed: int = 0
 
 
@@ -98,22 +137,27 @@ class RecognitionResult:
     """What ``recognise`` found.
 
     Attributes:
-        status: ``"ok"`` or why it failed (``"no depth"``, ``"no features"``,
-            ``"too few matches"``, ``"too few inliers"``,
-            ``"inconsistent with depth"``).
+        status: ``"ok"``, ``STATUS_GEOMETRY`` (``"recognised by geometry
+            (few features)"``: a rescued pose, stage 6) or why it failed
+            (``"no depth"``, ``"no features"``, ``"too few matches"``,
+            ``"too few inliers"``, ``"inconsistent with depth"``);
+            ``success`` is true for the first two.
         model_name: the recognised model ("" on failure before a choice).
         X_CO, X_WO: the model frame's pose in the camera and in W (None on
             failure).
         translation_W: p_WO (3,), nan on failure.
         quaternion_wxyz: unit quaternion of R_WO (w, x, y, z), nan on failure.
-        confidence: the number of RANSAC inliers of the chosen model.
+        confidence: the number of RANSAC inliers of the chosen model (of a
+            rescued pose: the number of its matches that agree with it).
         n_features: SIFT features in the region of interest.
         matches: ratio-test matches per model.
         inliers: RANSAC inliers per model.
         ransac_rms_m, lsq_rms_m: RMS 3D error of the inliers after RANSAC and
             after least squares; icp_rms_m and icp_fitness: Open3D's ICP
-            inlier RMSE and fitness (nan if not run); icp_used: whether the
-            ICP pose was kept.
+            inlier RMSE and fitness (nan if not run; of a rescued pose, the
+            RMS distance and the fraction of the depth points near it that
+            its model surface explains); icp_used: whether the ICP pose was
+            kept.
         depth_fitness: ``depth_consistency`` of the final pose: the fraction
             of the model's visible, unoccluded points that the depth confirms.
         times_s: wall time of each stage.
@@ -141,7 +185,7 @@ class RecognitionResult:
 
     @property
     def success(self) -> bool:
-        return self.status == STATUS_OK
+        return self.status in (STATUS_OK, STATUS_GEOMETRY)
 
 
 @functools.lru_cache(maxsize=8)
@@ -335,14 +379,11 @@ def _icp(T_CO: np.ndarray, model: ObjectModel, depth: np.ndarray,
          options: RecognitionOptions):
     """Point-to-plane ICP of the scene points near the object onto the
     model: (X_CO 4x4 or None, inlier RMSE, fitness)."""
-    points_C = depth_to_points(depth, intrinsics, mask)
-    centre_O = 0.5 * (model.points_O.min(0) + model.points_O.max(0))
-    radius = np.max(np.linalg.norm(model.points_O - centre_O, axis=1))
-    centre_C = T_CO[:3, :3] @ centre_O + T_CO[:3, 3]
-    near = np.linalg.norm(points_C - centre_C, axis=1) < radius + options.icp_threshold
-    if near.sum() < 50:
+    near = _object_points(T_CO, model, depth, mask, intrinsics,
+                          options.icp_threshold, max_points=None)
+    if len(near) < 50:
         return None, float("nan"), float("nan")
-    scene = _cloud(points_C[near]).voxel_down_sample(0.003)
+    scene = _cloud(near).voxel_down_sample(0.003)
     target = _cloud(model.points_O, model.normals_O)
     result = o3d.pipelines.registration.registration_icp(
         scene, target, options.icp_threshold, np.linalg.inv(T_CO),
@@ -350,6 +391,20 @@ def _icp(T_CO: np.ndarray, model: ObjectModel, depth: np.ndarray,
         o3d.pipelines.registration.ICPConvergenceCriteria(max_iteration=30))
     return (np.linalg.inv(np.asarray(result.transformation)),
             float(result.inlier_rmse), float(result.fitness))
+
+
+def _object_points(T: np.ndarray, model: ObjectModel, depth: np.ndarray,
+                   mask: np.ndarray, intrinsics: CameraIntrinsics,
+                   margin: float, *, max_points: int | None = 600) -> np.ndarray:
+    """The depth points of ``mask`` within the model's bounding sphere (plus
+    ``margin``) at pose ``T``, subsampled to about ``max_points`` (None:
+    all)."""
+    points_C = depth_to_points(depth, intrinsics, mask)
+    centre_O = 0.5 * (model.points_O.min(0) + model.points_O.max(0))
+    radius = np.max(np.linalg.norm(model.points_O - centre_O, axis=1))
+    centre_C = T[:3, :3] @ centre_O + T[:3, 3]
+    near = points_C[np.linalg.norm(points_C - centre_C, axis=1) < radius + margin]
+    return near if max_points is None else near[::max(1, len(near) // max_points)]
 
 
 def depth_consistency(T_CO: np.ndarray, model: ObjectModel, depth: np.ndarray,
@@ -469,12 +524,46 @@ def recognise(rgb: np.ndarray, depth: np.ndarray, intrinsics: CameraIntrinsics,
     if best is None:
         return RecognitionResult(status="too few matches", **common)
     model, T, inlier, p_O, p_C = best
-    if len(inlier) < options.min_inliers:
+    few = len(inlier) < options.min_inliers
+    rescue = options.rescue and len(inlier) >= options.rescue_min_inliers
+    if few and not rescue:
         return RecognitionResult(status="too few inliers", model_name=model.name,
                                  confidence=float(len(inlier)), **common)
-    p_O, p_C = p_O[inlier], p_C[inlier]
-    ransac_rms = _rms(T, p_O, p_C)
+    ransac_rms = _rms(T, p_O[inlier], p_C[inlier])
+    stages = dict(confidence=float(len(inlier)), ransac_rms_m=ransac_rms)
+    if not few:
+        T, refined = _refine(T, model, p_O[inlier], p_C[inlier], depth, mask,
+                             intrinsics, options, times)
+        stages.update(refined)
+    status = STATUS_OK
+    if few or stages["depth_fitness"] < options.min_depth_fitness:
+        start = time.perf_counter()
+        rescued = (_rescue(T, model, p_O, p_C, inlier, depth, mask,
+                           intrinsics, options) if rescue else None)
+        times["rescue"] = time.perf_counter() - start
+        if rescued is None:
+            return RecognitionResult(
+                status="too few inliers" if few else "inconsistent with depth",
+                model_name=model.name, **stages, **common)
+        T, refined = rescued
+        stages.update(refined)
+        status = STATUS_GEOMETRY
 
+    X_CO = RigidTransform(RotationMatrix(T[:3, :3]), T[:3, 3])
+    X_WO = X_WC @ X_CO
+    return RecognitionResult(
+        status=status, model_name=model.name, X_CO=X_CO, X_WO=X_WO,
+        translation_W=X_WO.translation().copy(),
+        quaternion_wxyz=X_WO.rotation().ToQuaternion().wxyz(),
+        **stages, **common)
+
+
+def _refine(T: np.ndarray, model: ObjectModel, p_O: np.ndarray, p_C: np.ndarray,
+            depth: np.ndarray, mask: np.ndarray, intrinsics: CameraIntrinsics,
+            options: RecognitionOptions, times: dict):
+    """Stages 3 to 5 from the RANSAC pose ``T`` and its inliers: least
+    squares, bounded ICP, depth check, each timed into ``times``.  Returns
+    (X_CO 4x4, the result's stage fields)."""
     start = time.perf_counter()
     T = _least_squares(T, p_O, p_C)
     lsq_rms = _rms(T, p_O, p_C)
@@ -496,17 +585,99 @@ def recognise(rgb: np.ndarray, depth: np.ndarray, intrinsics: CameraIntrinsics,
     depth_fitness = depth_consistency(T, model, depth, intrinsics,
                                       tolerance=options.depth_tolerance)
     times["verification"] = time.perf_counter() - start
-    stages = dict(confidence=float(len(inlier)), ransac_rms_m=ransac_rms,
-                  lsq_rms_m=lsq_rms, icp_rms_m=icp_rms, icp_fitness=icp_fitness,
-                  icp_used=icp_used, depth_fitness=depth_fitness)
-    if depth_fitness < options.min_depth_fitness:
-        return RecognitionResult(status="inconsistent with depth",
-                                 model_name=model.name, **stages, **common)
+    return T, dict(lsq_rms_m=lsq_rms, icp_rms_m=icp_rms, icp_fitness=icp_fitness,
+                   icp_used=icp_used, depth_fitness=depth_fitness)
 
-    X_CO = RigidTransform(RotationMatrix(T[:3, :3]), T[:3, 3])
-    X_WO = X_WC @ X_CO
-    return RecognitionResult(
-        status=STATUS_OK, model_name=model.name, X_CO=X_CO, X_WO=X_WO,
-        translation_W=X_WO.translation().copy(),
-        quaternion_wxyz=X_WO.rotation().ToQuaternion().wxyz(),
-        **stages, **common)
+
+_SURFACES: "collections.OrderedDict[int, tuple]" = collections.OrderedDict()
+
+
+def _surface_tree(model: ObjectModel) -> cKDTree:
+    """A k-d tree of the model's surface points, built once per model."""
+    entry = _SURFACES.get(id(model))
+    if entry is None or entry[0] is not model:
+        entry = (model, cKDTree(model.points_O))
+        _SURFACES[id(model)] = entry
+        while len(_SURFACES) > 32:
+            _SURFACES.popitem(last=False)
+    return entry[1]
+
+
+def _joint_fit(T: np.ndarray, model: ObjectModel, p_O: np.ndarray,
+               p_C: np.ndarray, scene_C: np.ndarray,
+               thresholds: tuple[float, ...]) -> np.ndarray:
+    """The pose minimising, together, the 3D error of the feature matches
+    ``(p_O, p_C)`` (eq. 1) and the point-to-plane distances of the object's
+    depth points ``scene_C`` to the model surface (correspondences within
+    each of ``thresholds`` in turn, re-found twice per threshold), soft-L1
+    robust.  The depth points fix what the few features fix badly, and the
+    features fix what the surface leaves free (the can's turn about its
+    axis)."""
+    tree = _surface_tree(model)
+    for threshold in thresholds:
+        for _ in range(2):
+            q_O = (scene_C - T[:3, 3]) @ T[:3, :3]
+            distance, index = tree.query(q_O, distance_upper_bound=threshold)
+            found = np.isfinite(distance)
+            s_C, m_O = scene_C[found], model.points_O[index[found]]
+            n_O = model.normals_O[index[found]]
+            R0 = T[:3, :3]
+
+            def residuals(x):
+                R = cv2.Rodrigues(x[:3])[0] @ R0
+                plane = np.sum(n_O * ((s_C - x[3:]) @ R - m_O), axis=1)
+                return np.concatenate([(p_O @ R.T + x[3:] - p_C).ravel(), plane])
+
+            x = least_squares(residuals, np.concatenate([np.zeros(3), T[:3, 3]]),
+                              loss="soft_l1", f_scale=0.003).x
+            T = np.eye(4)
+            T[:3, :3], T[:3, 3] = cv2.Rodrigues(x[:3])[0] @ R0, x[3:]
+    return T
+
+
+def _agreeing(T: np.ndarray, p_O: np.ndarray, p_C: np.ndarray,
+              threshold: float) -> np.ndarray:
+    """(M,) bool: the matches that pose ``T`` maps within ``threshold``."""
+    return np.linalg.norm(p_O @ T[:3, :3].T + T[:3, 3] - p_C, axis=1) < threshold
+
+
+def _rescue(T: np.ndarray, model: ObjectModel, p_O: np.ndarray, p_C: np.ndarray,
+            inlier: np.ndarray, depth: np.ndarray, mask: np.ndarray,
+            intrinsics: CameraIntrinsics, options: RecognitionOptions):
+    """Stage 6: a failed feature pose ``T`` of ``model``, fitted to the
+    model's matches ``(p_O, p_C)`` indexed by ``inlier``, refit jointly with
+    the object's depth points (``_joint_fit``), kept only if at least
+    ``rescue_min_inliers`` matches agree with it within
+    ``rescue_inlier_threshold`` (a pose turned half a turn, which the
+    near-symmetric mustard bottle's shape allows, does not pass), the model
+    surface explains the depth points near it and the depth agrees
+    strictly.  Returns (X_CO 4x4, stage fields) or None."""
+    scene_C = _object_points(T, model, depth, mask, intrinsics,
+                             max(options.rescue_fit_thresholds))
+    if len(scene_C) < 50:
+        return None
+    T = _joint_fit(T, model, p_O[inlier], p_C[inlier], scene_C,
+                   options.rescue_fit_thresholds)
+    # The matches that agree with the fitted pose (some RANSAC inliers of
+    # a few-match pose are wrong, some outliers right) refit it once more.
+    agree = _agreeing(T, p_O, p_C, options.rescue_inlier_threshold)
+    if agree.sum() >= options.rescue_min_inliers:
+        T = _joint_fit(T, model, p_O[agree], p_C[agree], scene_C,
+                       options.rescue_fit_thresholds[-1:])
+        agree = _agreeing(T, p_O, p_C, options.rescue_inlier_threshold)
+    tolerance = options.rescue_tolerance
+    scene_C = _object_points(T, model, depth, mask, intrinsics, tolerance)
+    distance, _ = _surface_tree(model).query((scene_C - T[:3, 3]) @ T[:3, :3])
+    explained = distance < tolerance
+    fitness = float(explained.mean()) if len(scene_C) else 0.0
+    if (agree.sum() < options.rescue_min_inliers
+            or fitness < options.rescue_min_fitness):
+        return None
+    depth_fitness = depth_consistency(T, model, depth, intrinsics,
+                                      tolerance=tolerance)
+    if depth_fitness < options.rescue_min_depth_fitness:
+        return None
+    return T, dict(confidence=float(agree.sum()),
+                   lsq_rms_m=_rms(T, p_O[agree], p_C[agree]),
+                   icp_rms_m=float(np.sqrt(np.mean(distance[explained] ** 2))),
+                   icp_fitness=fitness, icp_used=False, depth_fitness=depth_fitness)

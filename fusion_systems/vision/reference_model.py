@@ -35,7 +35,7 @@ REFERENCE_p_WO = (0.5, 0.0, 0.0)
 SURFACE_TOLERANCE = 0.004
 
 
-def build_reference_model(name: str, *, n_views: int = 12,
+def build_reference_model(name: str, *, n_views: int = 24,
                           camera: CameraConfig | None = None,
                           n_points: int = 20000, seed: int = 0) -> ObjectModel:
     """An ``ObjectModel`` of a catalogue object from rendered reference views.
@@ -43,8 +43,9 @@ def build_reference_model(name: str, *, n_views: int = 12,
     Args:
         name: one of ``fusion_systems.objects.OBJECT_NAMES``.
         n_views: views at yaw angles 2 pi k / n_views about O's z axis
-            (12: every side within 15 deg of a view, well inside SIFT's
-            tolerance to viewpoint change).
+            (24: every side within 7.5 deg of a view; with 12, within 15
+            deg, the mustard bottle's plainer sides gave only 4 to 6
+            consistent matches in about a third of its views).
         camera: the camera; ``kinect_camera_config()`` if None.
         n_points: surface points of the model.
         seed: seed of the surface sampling.
