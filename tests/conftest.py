@@ -2,10 +2,17 @@ import os
 
 import pytest
 
-from fusion_systems.paths import SHARED_DATA_DIR
+from fusion_systems.paths import shared_data_dir
 
 os.environ.setdefault("DRAKE_ALLOW_NETWORK", "meshcat")
 
+
+def _has_shared_data() -> bool:
+    try:
+        return (shared_data_dir() / "ycb").is_dir()
+    except FileNotFoundError:
+        return False
+
+
 needs_shared_data = pytest.mark.skipif(
-    not (SHARED_DATA_DIR / "ycb").is_dir(),
-    reason="../shared/data (YCB scans) not present")
+    not _has_shared_data(), reason="../shared/data (YCB scans) not present")
