@@ -5,7 +5,7 @@ table at random poses (yaw uniform, position within +-3 cm of (0.5, 0, 0));
 each pose is rendered by Drake's RgbdSensor (``vision.scene``) with the
 Kinect-like depth noise (``vision.depth_noise``) and recognised
 (``vision.recognition``) against the reference models of all objects
-(``vision.reference_model``, 12 views each).  Four conditions:
+(``vision.reference_model``, 24 views each).  Four conditions:
 
 - ``unoccluded_*``: the object alone;
 - ``occluded_*``: two finger-like cylinders (9.5 mm radius, the hand's
@@ -158,7 +158,7 @@ def main(argv=None) -> dict:
                         help="random poses per object (each in every condition)")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--objects", default=",".join(OBJECT_NAMES))
-    parser.add_argument("--views", type=int, default=12,
+    parser.add_argument("--views", type=int, default=24,
                         help="reference views per object model")
     parser.add_argument("--no-icp", action="store_true",
                         help="skip the point-to-plane ICP refinement")

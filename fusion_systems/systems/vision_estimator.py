@@ -69,8 +69,10 @@ class VisionPoseEstimator(LeafSystem):
     pose) hold the last successful estimate (""/identity before the first);
     ``valid`` (1) is 1.0 when the latest update succeeded and 0.0 otherwise;
     ``confidence`` (1) is the latest update's number of feature inliers;
-    ``status`` (str) is "ok" or why the latest update failed (too few
-    matches, e.g. when the fingers occlude the object, bad images, ...);
+    ``status`` (str) is "ok", "recognised by geometry (few features)" (a
+    pose from few feature matches confirmed by the depth image), or why the
+    latest update failed (too few matches, e.g. when the fingers occlude the
+    object, bad images, ...);
     ``result`` is the latest ``RecognitionResult`` (stage errors, timing).
     The system never raises during simulation.
     """
