@@ -26,9 +26,12 @@ quaternion norm to fix. Extras over the paper:
   and from the model's centroid, and the best kept (see :func:`fit_fast`).
 
 A grasp has a handful of contacts, so numpy's cost per call (about a
-microsecond), not arithmetic, sets the time of an iteration: the loop keeps
-the pose as one small matrix (see :func:`_wrapped_pose`), computes the
-rotation step in closed form on floats, and makes as few numpy calls as it can.
+microsecond), not arithmetic, sets the time of an iteration. The loop keeps
+the pose as one 4 x 4 matrix (see ``_pose_matrix``), gets every contact's
+Jacobian row and residual from one batched product with per-sample maps
+cached with the model (``model_index.plane_maps``), and does the per-contact
+and per-eigenvalue scalars (robust weights and cost, the step) on Python
+floats.
 """
 
 from __future__ import annotations
@@ -50,32 +53,24 @@ _FAR_SPACINGS = 3.0  # tangential offset (in sample spacings) beyond which a con
 _SCALE_SHRINK = 0.25  # per accepted step, of the robust loss's scale
 
 
-# --- the pose, wrapped -------------------------------------------------------
+# --- the pose ------------------------------------------------------------------
 #
-# X_OP = (R, t) is carried as the (4, 5) matrix G = [R^T; t^T] with its first
-# two columns repeated: then [p_P, 1] @ G is each contact in O "wrapped",
-# [p_x, p_y, p_z, p_x, p_y], whose shifted views give row-wise cross products
-# in two numpy calls (:func:`_cross_wrapped`), and a step is one matrix product.
+# X_OP = (R, t) is carried as G = X_OP^T, its homogeneous matrix transposed,
+# [[R^T, 0], [t^T, 1]]: then [p_P, 1] G = [p_O, 1] for all contacts in one
+# product, and a step exp([w, v]) X_OP is G [[dR^T, 0], [v^T, 1]].
 
-def _wrapped_pose(R: np.ndarray, t: np.ndarray) -> np.ndarray:
+def _pose_matrix(R: np.ndarray, t: np.ndarray) -> np.ndarray:
     """G of X_OP = (R, t)."""
-    G = np.empty((4, 5))
+    G = np.eye(4)
     G[:3, :3] = R.T
     G[3, :3] = t
-    G[:, 3:] = G[:, :2]
     return G
 
 
-def _pose_of(G: np.ndarray):
-    """(R, t) of X_OP from its G."""
-    return G[:3, :3].T, G[3, :3]
-
-
-def _cross_wrapped(a: np.ndarray, b: np.ndarray, out: np.ndarray) -> np.ndarray:
-    """Row-wise a x b into ``out`` (M, 3) from wrapped (M, 5) rows of a and b:
-    (a x b)_i = a_(i+1) b_(i+2) - a_(i+2) b_(i+1), indices mod 3."""
-    np.multiply(a[:, 1:4], b[:, 2:5], out=out)
-    out -= a[:, 2:5] * b[:, 1:4]
+def _homogeneous(points: np.ndarray) -> np.ndarray:
+    """[points, 1]."""
+    out = np.ones((len(points), 4))
+    out[:, :3] = points
     return out
 
 
@@ -91,48 +86,40 @@ def _stepped(G: np.ndarray, w, v) -> np.ndarray:
         x, y, z = wx / angle, wy / angle, wz / angle
         c, s = math.cos(angle), math.sin(angle)
         C = 1.0 - c
-    # dR = c I + s [k]x + C k k^T. D = [dR^T; v^T], wrapped like G: rows of
-    # dR^T are columns of dR.
-    r0 = (c + C * x * x, C * x * y + s * z, C * x * z - s * y)
-    r1 = (C * x * y - s * z, c + C * y * y, C * y * z + s * x)
-    r2 = (C * x * z + s * y, C * y * z - s * x, c + C * z * z)
+    # dR = c I + s [k]x + C k k^T; the rows of dR^T are the columns of dR.
     vx, vy, vz = v
-    D = np.array([[*r0, r0[0], r0[1]], [*r1, r1[0], r1[1]], [*r2, r2[0], r2[1]],
-                  [vx, vy, vz, vx, vy]])
-    # [R^T; t^T] dR^T + [0; v^T] = [(dR R)^T; (dR t + v)^T].
-    G_new = G[:, :3] @ D[:3]
-    G_new[3] += D[3]
-    return G_new
+    return np.dot(G, np.array([
+        c + C * x * x, C * x * y + s * z, C * x * z - s * y, 0.0,
+        C * x * y - s * z, c + C * y * y, C * y * z + s * x, 0.0,
+        C * x * z + s * y, C * y * z - s * x, c + C * z * z, 0.0,
+        vx, vy, vz, 1.0]).reshape(4, 4))
 
 
-# --- the robust loss -----------------------------------------------------------
+# --- the robust loss -------------------------------------------------------
+#
+# On the residuals' magnitudes as Python floats: per contact they are a
+# handful of scalars, where a numpy call (~1 us) costs more than the arithmetic.
 
-def _robust(r: np.ndarray, scale: float, loss: str):
-    """(IRLS weights, cost) of the residuals under ``loss`` with ``scale``."""
+def _robust_cost(abs_r: list, scale: float, loss: str) -> float:
+    """The cost of residuals of magnitudes ``abs_r`` under ``loss`` with ``scale``."""
     if loss == "cauchy":
-        z = r / scale
-        z *= z
-        return 1.0 / (1.0 + z), 0.5 * scale**2 * float(np.log1p(z).sum())
+        return 0.5 * scale**2 * sum([math.log1p((a / scale) ** 2) for a in abs_r])
     if loss == "huber":
-        a = np.abs(r)
-        weights = np.minimum(1.0, scale / np.maximum(a, 1e-300))
-        cost = np.where(a <= scale, 0.5 * r**2, scale * (a - 0.5 * scale))
-        return weights, float(cost.sum())
-    return np.ones_like(r), 0.5 * float(r @ r)
+        return sum([0.5 * a * a if a <= scale else scale * (a - 0.5 * scale) for a in abs_r])
+    return 0.5 * sum([a * a for a in abs_r])
 
 
-def _robust_cost(r: np.ndarray, scale: float, loss: str) -> float:
-    """The cost alone of :func:`_robust`."""
+def _robust_weights(abs_r: list, scale: float, loss: str) -> np.ndarray:
+    """The IRLS weights rho'(r) / r of :func:`_robust_cost`'s rho."""
     if loss == "cauchy":
-        z = r / scale
-        z *= z
-        return 0.5 * scale**2 * float(np.log1p(z).sum())
-    return _robust(r, scale, loss)[1]
+        return np.array([1.0 / (1.0 + (a / scale) ** 2) for a in abs_r])
+    if loss == "huber":
+        return np.array([min(1.0, scale / max(a, 1e-300)) for a in abs_r])
+    return np.ones(len(abs_r))
 
 
 def _robust_scale(abs_r: list, options: RectifierOptions) -> float:
-    """max(robust_scale, 1.5 median |r|) of the residuals' magnitudes: on a
-    handful of floats Python's sort beats np.median by several times."""
+    """max(robust_scale, 1.5 median |r|)."""
     a = sorted(abs_r)
     return max(options.robust_scale, 1.5 * a[len(a) // 2])
 
@@ -142,18 +129,18 @@ def _robust_scale(abs_r: list, options: RectifierOptions) -> float:
 class _State:
     """The residuals at one candidate pose (see :meth:`_Problem.evaluate`).
 
-    Attributes: G (the pose, wrapped), pw and mw (the contacts and the
-    directions m of their residuals in O, wrapped), r (the residuals m . (p - s)),
-    squared (|p - s|^2), abs_r (|r| as floats), extra_cost (the normal,
-    obstacle and prior terms), and those terms' data when they are on.
+    Attributes: G (the pose), A (M, 7) = [p x m / L, m, r] per contact (its
+    Jacobian row in the scaled twist (L w, v) and its residual
+    r = m . (p - s) along the direction m), squared (|p - s|^2), abs_r (|r|
+    as floats), extra_cost (the normal, obstacle and prior terms), and those
+    terms' data when they are on.
     """
 
-    __slots__ = ("G", "pw", "mw", "r", "squared", "abs_r", "extra_cost",
+    __slots__ = ("G", "A", "squared", "abs_r", "extra_cost",
                  "prior", "n", "normals", "e", "obstacle")
 
-    def __init__(self, G, pw, mw, r, squared):
-        self.G, self.pw, self.mw, self.r, self.squared = G, pw, mw, r, squared
-        self.abs_r = list(map(abs, r.tolist()))
+    def __init__(self, G, A, squared, abs_r):
+        self.G, self.A, self.squared, self.abs_r = G, A, squared, abs_r
         self.extra_cost = 0.0
         self.prior = self.n = self.normals = self.e = self.obstacle = None
 
@@ -166,16 +153,15 @@ class _State:
 class _Problem:
     """Residuals and their Jacobian at candidates X_OP (as G)."""
 
-    def __init__(self, index: ModelIndex, p_PC, n_PC, obstacles_P,
+    def __init__(self, index: ModelIndex, ph_PC, n_PC, oh_P,
                  options: RectifierOptions, R_init: np.ndarray, t_init: np.ndarray,
                  loss: str):
         self.index = index
         self.loss = loss
         self.R_init, self.t_init = R_init, t_init
-        self.ph_PC = np.hstack([p_PC, np.ones((len(p_PC), 1))])
+        self.ph_PC = ph_PC  # [p_PC, 1]
         self.n_PC = n_PC if options.normal_weight > 0 else None
-        self.oh_P = (np.hstack([obstacles_P, np.ones((len(obstacles_P), 1))])
-                     if options.obstacle_radius > 0 and len(obstacles_P) else None)
+        self.oh_P = oh_P if options.obstacle_radius > 0 and len(oh_P) else None
         self.options = options
         self.far_squared = (_FAR_SPACINGS * index.spacing) ** 2
 
@@ -183,31 +169,33 @@ class _Problem:
         """The residuals at X_OP = G, with one KD-tree query for all contacts
         (and one for all obstacles)."""
         index, options = self.index, self.options
-        pw = self.ph_PC @ G
-        p = pw[:, :3]
+        ph = np.dot(self.ph_PC, G)  # [p, 1] in O
+        p = ph[:, :3]
         rows = index.nearest_rows(p)
-        s, mw = rows[:, :3], rows[:, 3:]
-        d = p - s
-        # Row-wise dot products as (a * b).sum(1): several times cheaper than
-        # einsum on a handful of rows.
-        r = (d * mw[:, :3]).sum(1)
-        squared = (d * d).sum(1)
-        normals = mw[:, :3]
+        # Each sample's plane map takes [p, 1] to [p x m / L, m, r]: the
+        # whole Jacobian and the residuals in one batched product.
+        A = np.matmul(rows[:, 6:].reshape(-1, 7, 4), ph[:, :, None])[:, :, 0]
+        d = p - rows[:, :3]
+        squared = np.add.reduce(d * d, 1)
+        r_list = A[:, 6].tolist()
         # Far from the surface (beyond a few sample spacings along the
         # tangent plane) the sample's plane misleads: use the direction to the
         # sample instead, a point-to-point residual.
-        far = squared - r * r > self.far_squared
-        if far.any():
+        far_squared = self.far_squared
+        far = [i for i, (x, q) in enumerate(zip(r_list, squared.tolist()))
+               if q - x * x > far_squared]
+        if far:
             length = np.sqrt(squared[far])
-            mw = mw.copy()
-            mw[far, :3] = d[far] / length[:, None]
-            mw[far, 3:] = mw[far, :2]
-            r[far] = length
-        state = _State(G, pw, mw, r, squared)
+            m = d[far] / length[:, None]
+            A[far, :3] = cross(p[far], m) * (1.0 / index.radius)
+            A[far, 3:6] = m
+            A[far, 6] = length
+            r_list = A[:, 6].tolist()
+        state = _State(G, A, squared, [abs(x) for x in r_list])
         if options.prior_weight > 0:
             # The contacts' motion since the start, [L w, v] (w the rotation
             # vector of R R_init^T, v = t - R R_init^T t_init).
-            R, t = _pose_of(G)
+            R, t = G[:3, :3].T, G[3, :3]
             dR = R @ self.R_init.T
             aa = RotationMatrix(dR).ToAngleAxis()
             state.prior = np.concatenate([(index.radius * aa.angle()) * aa.axis(),
@@ -215,11 +203,11 @@ class _Problem:
             state.extra_cost += 0.5 * options.prior_weight * float(state.prior @ state.prior)
         if self.n_PC is not None:
             state.n = self.n_PC @ G[:3, :3]
-            state.normals = normals
-            state.e = (options.normal_weight * cross(normals, state.n)).reshape(-1)
+            state.normals = rows[:, 3:6]
+            state.e = (options.normal_weight * cross(state.normals, state.n)).reshape(-1)
             state.extra_cost += 0.5 * float(state.e @ state.e)
         if self.oh_P is not None:
-            c = (self.oh_P @ G)[:, :3]
+            c = np.dot(self.oh_P, G)[:, :3]
             rows = index.nearest_rows(c)
             sc, mc = rows[:, :3], rows[:, 3:6]
             depth = options.obstacle_radius - ((c - sc) * mc).sum(1)
@@ -229,22 +217,16 @@ class _Problem:
         return state
 
     def cost(self, state: _State, scale: float) -> float:
-        return _robust_cost(state.r, scale, self.loss) + state.extra_cost
+        return _robust_cost(state.abs_r, scale, self.loss) + state.extra_cost
 
     def linearise(self, state: _State, scale: float):
         """(H, g, cost) of the IRLS Gauss-Newton model of the data terms in
         the scaled twist (L w, v): H = Js^T W Js, g = Js^T W residuals (the
         prior, H = prior_weight I, is added by the caller)."""
         options, L = self.options, self.index.radius
-        weights, cost = _robust(state.r, scale, self.loss)
-        # [J | r] with J = [p x m, m] (rotation columns scaled by 1 / L): one
-        # product gives both H = J^T W J and g = J^T W r.
-        A = np.empty((len(state.r), 7))
-        _cross_wrapped(state.pw, state.mw, A[:, :3])
-        A[:, :3] *= 1.0 / L
-        A[:, 3:6] = state.mw[:, :3]
-        A[:, 6] = state.r
-        AtWA = (A.T * weights) @ A
+        weights = _robust_weights(state.abs_r, scale, self.loss)
+        # A = [Js | r]: one product gives both H and g.
+        AtWA = np.dot(state.A.T * weights, state.A)
         H, g = AtWA[:6, :6], AtWA[:6, 6]
         if state.e is not None:
             Jn = options.normal_weight * normal_rows(state.normals, state.n)
@@ -258,14 +240,14 @@ class _Problem:
             Jo[:, :3] /= L
             H += Jo.T @ Jo
             g += Jo.T @ depth
-        return H, g, cost + state.extra_cost
+        return H, g, self.cost(state, scale)
 
     def distances(self, states: list) -> np.ndarray:
         """(len(states), M) contact distances (those of
         :func:`~fusion_systems.pose_fitting.model_index.plane_distances`), in
         one vectorised pass over the residuals already computed: the
         tangential offset is sqrt(|p - s|^2 - r^2), zero for far contacts."""
-        r = np.array([state.r for state in states])
+        r = np.array([state.A[:, 6] for state in states])
         squared = np.array([state.squared for state in states])
         tangential = np.sqrt(np.maximum(squared - r * r, 0.0))
         return np.hypot(r, np.maximum(tangential - _FAR_SPACINGS * self.index.spacing, 0.0))
@@ -275,7 +257,7 @@ def _iterate(problem: _Problem, state: _State, options: RectifierOptions):
     """Levenberg-Marquardt from ``state``: (visited states, iterations,
     settled, status, eigenvalues, eigenvectors at the last state)."""
     L, prior = problem.index.radius, options.prior_weight
-    threshold = options.unobservable_threshold
+    threshold, shift = options.unobservable_threshold, prior + 1e-300
 
     def prepare(state, scale):
         H, g, cost = problem.linearise(state, scale)
@@ -283,12 +265,14 @@ def _iterate(problem: _Problem, state: _State, options: RectifierOptions):
             g = g + prior * state.prior
         # The prior's H is prior * I: same eigenvectors, eigenvalues + prior.
         eigenvalues, vectors = eigh(H)
-        # Minus the Gauss-Newton step's coefficients in the eigenbasis, zero
-        # along the free directions; damping divides them by (1 + damping).
-        newton = (vectors.T @ g) / (eigenvalues + (prior + 1e-300))
-        newton[eigenvalues <= threshold * max(eigenvalues[-1], 0.0)] = 0.0
-        # The eigenbasis is orthonormal: |step| = |newton| / (1 + damping).
-        return cost, eigenvalues, vectors, newton, math.sqrt(newton @ newton)
+        # Minus the Gauss-Newton step, (H + prior I)^-1 g, with its
+        # coefficients along the free directions zeroed; damping divides it
+        # by (1 + damping).
+        values = eigenvalues.tolist()
+        floor = threshold * max(values[-1], 0.0)
+        inverse = np.array([0.0 if e <= floor else 1.0 / (e + shift) for e in values])
+        newton = np.dot(vectors, np.dot(g, vectors) * inverse).tolist()
+        return cost, eigenvalues, vectors, newton, math.sqrt(sum([x * x for x in newton]))
 
     # Graduated robustness: the loss starts as wide as the largest residual
     # (nearly least squares, so every far contact pulls) and shrinks at each
@@ -309,8 +293,10 @@ def _iterate(problem: _Problem, state: _State, options: RectifierOptions):
             scale = max(target, _SCALE_SHRINK * scale)
             cost, eigenvalues, vectors, newton, newton_norm = prepare(state, scale)
             continue
-        step = (vectors @ (newton * (-1.0 / (1.0 + damping)))).tolist()
-        w, v = [x / L for x in step[:3]], step[3:]
+        # The step [L w, v] = -newton / (1 + damping), on floats.
+        factor = -1.0 / (1.0 + damping)
+        w = [x * (factor / L) for x in newton[:3]]
+        v = [x * factor for x in newton[3:]]
         angle = math.sqrt(w[0] ** 2 + w[1] ** 2 + w[2] ** 2)
         if angle > _MAX_ROTATION_STEP:
             shrink = _MAX_ROTATION_STEP / angle
@@ -355,17 +341,17 @@ def fit_fast(index: ModelIndex, p_PC: np.ndarray, X_PO_init: RigidTransform, *,
     largest distance) is kept. Only failing fits pay for these retries.
     """
     start = time.perf_counter()
-    # X_OP = X_PO_init^-1: R_OP = R_PO^T, t_OP = -R_PO^T p_PO.
-    R_PO = X_PO_init.rotation().matrix()
-    R_init, t_init = R_PO.T, -(X_PO_init.translation() @ R_PO)
+    G_init = X_PO_init.inverse().GetAsMatrix4().T
+    R_init, t_init = G_init[:3, :3].T, G_init[3, :3]
     M = len(p_PC)
+    ph_PC, oh_P = _homogeneous(p_PC), _homogeneous(obstacles_P)
 
     def score(distances):
         d = distances.tolist()
         return (sum(x <= options.robust_scale for x in d), -max(d))
 
     def attempt(G, loss, note):
-        problem = _Problem(index, p_PC, n_PC, obstacles_P, options, R_init, t_init, loss)
+        problem = _Problem(index, ph_PC, n_PC, oh_P, options, R_init, t_init, loss)
         visited, iterations, settled, status, eigenvalues, vectors = _iterate(
             problem, problem.evaluate(G), options)
         history = problem.distances(visited)
@@ -373,7 +359,6 @@ def fit_fast(index: ModelIndex, p_PC: np.ndarray, X_PO_init: RigidTransform, *,
                 "iterations": iterations, "settled": settled, "status": status + note,
                 "eigen": (eigenvalues, vectors)}
 
-    G_init = _wrapped_pose(R_init, t_init)
     best = attempt(G_init, options.robust_loss, "")
     total_iterations = best["iterations"]
     if options.robust_loss != "none" and best["score"][0] < M:
@@ -383,7 +368,7 @@ def fit_fast(index: ModelIndex, p_PC: np.ndarray, X_PO_init: RigidTransform, *,
             best = retry
     if best["score"][0] < M:
         centroid = np.mean(p_PC @ R_init.T + t_init, axis=0)
-        retry = attempt(_wrapped_pose(R_init, t_init + index.centre - centroid),
+        retry = attempt(_pose_matrix(R_init, t_init + index.centre - centroid),
                         options.robust_loss, " (after restarting from the model's centroid)")
         total_iterations += retry["iterations"]
         if retry["score"] > best["score"]:
@@ -401,11 +386,9 @@ def fit_fast(index: ModelIndex, p_PC: np.ndarray, X_PO_init: RigidTransform, *,
         far = np.flatnonzero(distances > options.tolerance)
         status += (f"; contacts {far.tolist()} end farther than tolerance "
                    f"({options.tolerance * 1e3:.3g} mm): outliers or a wrong minimum")
-    # X_PO = X_OP^-1: R_PO = R_OP^T = G's 3x3 block, p_PO = -R_PO t_OP. A
-    # product of a few rotation matrices: orthonormal to rounding.
+    # A product of a few rotation matrices: orthonormal to rounding.
     G = visited[-1].G
-    R_PO = G[:3, :3].copy()
-    X_PO = RigidTransform(RotationMatrix(R_PO), -(R_PO @ G[3, :3]))
+    X_PO = RigidTransform(RotationMatrix(G[:3, :3].T), G[3, :3]).inverse()
     return PoseFit(X_PO=X_PO, converged=bool(converged), status=status,
                    iterations=iterations, distances=distances, history=history,
                    unobservable=free_from_eigen(eigenvalues, vectors, index.radius,

@@ -49,11 +49,10 @@ class ModelIndex:
     centre: np.ndarray
 
     def __post_init__(self):
-        # Points and normals side by side: one gather per query, not two. The
-        # normals' x and y are repeated after them ("wrapped", for the fast
-        # method's cross products; see fast.py).
+        # Points, normals and plane maps side by side: one gather per query.
         object.__setattr__(self, "_table", np.hstack(
-            [self.points_O, self.normals_O, self.normals_O[:, :2]]))
+            [self.points_O, self.normals_O,
+             plane_maps(self.points_O, self.normals_O, self.radius).reshape(-1, 28)]))
         object.__setattr__(self, "_search", _NearestSearch(self.points_O))
 
     def nearest(self, p_O: np.ndarray):
@@ -64,9 +63,10 @@ class ModelIndex:
         return index, rows[:, :3], rows[:, 3:6]
 
     def nearest_rows(self, p_O: np.ndarray) -> np.ndarray:
-        """(M, 8) rows [point, normal, normal_x, normal_y] of the nearest
-        model point of each row of ``p_O`` (finite, M >= 1): :meth:`nearest`
-        at about half the cost, for the fast method's loop."""
+        """(M, 34) rows [point (3), normal (3), plane map (7 x 4, row-major)]
+        of the nearest sample of each row of ``p_O`` (finite, M >= 1; see
+        :func:`plane_maps`): :meth:`nearest` at about half the cost, for the
+        fast method's loop."""
         return self._table[self._search(p_O)]
 
     def surface_distances(self, p_O: np.ndarray) -> np.ndarray:
@@ -75,6 +75,25 @@ class ModelIndex:
         three sample spacings (so far points are not measured as on-plane)."""
         _, s, m = self.nearest(p_O)
         return plane_distances(p_O, s, m, self.spacing)
+
+
+def plane_maps(points: np.ndarray, normals: np.ndarray, radius: float) -> np.ndarray:
+    """(N, 7, 4) per sample s with normal m the affine map K taking a point p
+    (homogeneous, [p, 1]) to [p x m / L, m, m . (p - s)], L = ``radius``: the
+    point-to-plane residual of p on the sample's tangent plane and its
+    Jacobian row in the twist (L w, v) of p (see observability.contact_rows).
+    Stored per model, so that a solver iteration gets all its contacts' rows
+    in one batched product instead of a dozen small ones."""
+    K = np.zeros((len(points), 7, 4))
+    mx, my, mz = (normals / radius).T
+    # p x m = -[m]x p.
+    K[:, 0, 1], K[:, 0, 2] = mz, -my
+    K[:, 1, 0], K[:, 1, 2] = -mz, mx
+    K[:, 2, 0], K[:, 2, 1] = my, -mx
+    K[:, 3:6, 3] = normals
+    K[:, 6, :3] = normals
+    K[:, 6, 3] = -np.einsum("ij,ij->i", normals, points)
+    return K
 
 
 class _NearestSearch:
@@ -90,10 +109,16 @@ class _NearestSearch:
     def __init__(self, points: np.ndarray):
         import open3d as o3d  # imported here: it takes a second or so
 
+        self._points = points
         self._from_numpy = o3d.core.Tensor.from_numpy
         self._search = o3d.core.nns.NearestNeighborSearch(o3d.core.Tensor(points))
         if not self._search.knn_index():
             raise RuntimeError("Open3D could not build the nearest-neighbour index")
+
+    def __reduce__(self):
+        # Open3D's index does not pickle (a ModelIndex sent to a worker
+        # process): rebuild it there from the points.
+        return (_NearestSearch, (self._points,))
 
     def __call__(self, p: np.ndarray) -> np.ndarray:
         query = self._from_numpy(np.ascontiguousarray(p, dtype=np.float64))

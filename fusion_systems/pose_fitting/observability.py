@@ -16,6 +16,7 @@ from scipy.linalg import lapack
 _LEVI_CIVITA = np.zeros((3, 3, 3))
 _LEVI_CIVITA[0, 1, 2] = _LEVI_CIVITA[1, 2, 0] = _LEVI_CIVITA[2, 0, 1] = 1.0
 _LEVI_CIVITA[0, 2, 1] = _LEVI_CIVITA[2, 1, 0] = _LEVI_CIVITA[1, 0, 2] = -1.0
+_IDENTITY = np.eye(3)
 
 
 def cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -41,18 +42,11 @@ def contact_rows(p_O: np.ndarray, m_O: np.ndarray) -> np.ndarray:
 def normal_rows(m_O: np.ndarray, n_O: np.ndarray) -> np.ndarray:
     """Jacobian (3M, 6) of the normal residuals m x n with respect to the
     twist rotating the contact normals n (m held fixed): d(m x (w x n))/dw =
-    -[m]x [n]x, and 0 for the translation."""
+    -[m]x [n]x = (m . n) I - n m^T, and 0 for the translation."""
     rows = np.zeros((len(m_O), 3, 6))
-    rows[:, :, :3] = -(_hat(m_O) @ _hat(n_O))
+    rows[:, :, :3] = (np.add.reduce(m_O * n_O, 1)[:, None, None] * _IDENTITY
+                      - n_O[:, :, None] * m_O[:, None, :])
     return rows.reshape(-1, 6)
-
-
-def _hat(v: np.ndarray) -> np.ndarray:
-    hat = np.zeros((len(v), 3, 3))
-    hat[:, 0, 1], hat[:, 0, 2] = -v[:, 2], v[:, 1]
-    hat[:, 1, 0], hat[:, 1, 2] = v[:, 2], -v[:, 0]
-    hat[:, 2, 0], hat[:, 2, 1] = -v[:, 1], v[:, 0]
-    return hat
 
 
 def scaled_hessian(J: np.ndarray, radius: float, weights=None) -> np.ndarray:

@@ -14,6 +14,9 @@ from fusion_systems.pose_fitting.validation import (
     check_contacts, check_normals, check_obstacles, check_pose)
 
 METHODS = ("fast", "paper")
+# Frozen, so one instance serves every call (building one validates all its
+# fields: tens of microseconds, a tenth of a fast solve).
+_DEFAULT_OPTIONS = RectifierOptions()
 
 
 def rectify_pose(model_points_O, p_PC, X_PO_init: RigidTransform, *,
@@ -48,7 +51,7 @@ def rectify_pose(model_points_O, p_PC, X_PO_init: RigidTransform, *,
     if method not in METHODS:
         raise ValueError(f"method must be one of {METHODS}, got {method!r}")
     if options is None:
-        options = RectifierOptions()
+        options = _DEFAULT_OPTIONS
     elif not isinstance(options, RectifierOptions):
         raise ValueError("options must be a RectifierOptions, got "
                          f"{type(options).__name__}")

@@ -21,7 +21,7 @@ def _as_points(value, name: str, rows: int | None = None) -> np.ndarray:
         raise ValueError(f"{name} must have {rows} rows (one per "
                          f"{'contact' if name != 'normals_O' else 'model point'}), "
                          f"got {len(array)}")
-    if not np.all(np.isfinite(array)):
+    if not np.isfinite(array).all():
         raise ValueError(f"{name} must be finite, found NaN or inf")
     return array
 
@@ -65,7 +65,7 @@ def check_pose(X_PO_init) -> RigidTransform:
     if not isinstance(X_PO_init, RigidTransform):
         raise ValueError("X_PO_init must be a pydrake RigidTransform, got "
                          f"{type(X_PO_init).__name__}")
-    if not np.all(np.isfinite(X_PO_init.GetAsMatrix4())):
+    if not np.isfinite(X_PO_init.GetAsMatrix4()).all():
         raise ValueError("X_PO_init must be finite, found NaN or inf")
     return X_PO_init
 
