@@ -2,10 +2,13 @@
 
 import numpy as np
 import pytest
+from pydrake.common.eigen_geometry import AngleAxis
 from pydrake.math import RigidTransform, RollPitchYaw, RotationMatrix
 
+from fusion_systems.objects import object_surface_points
 from fusion_systems.pose_fitting import (PoseFit, RectifierOptions, model_index,
                                          rectify_pose)
+from fusion_systems.pose_fitting.observability import normal_rows
 
 CAN_RADIUS, CAN_HEIGHT = 0.033, 0.115
 X_PO_TRUE = RigidTransform(RollPitchYaw(0.3, -0.2, 0.5), [0.01, -0.02, 0.10])
@@ -276,3 +279,86 @@ def test_model_index_is_cached_and_normals_are_estimated(can):
     fit = rectify_pose(points, to_P([side_point(0, 0.05), side_point(np.pi, 0.05)]),
                        X_PO_TRUE)
     assert fit.converged
+
+
+# --- curvature of the contact-normal term ------------------------------------
+
+def box_model(n=20000, sides=(0.06, 0.04, 0.10), seed=0):
+    """A box (six planar faces), frame at its centre."""
+    rng = np.random.default_rng(seed)
+    half = np.array(sides) / 2
+    areas = np.array([sides[1] * sides[2], sides[0] * sides[2], sides[0] * sides[1]])
+    axis = rng.choice(3, n, p=areas / areas.sum())
+    sign = rng.choice([-1.0, 1.0], n)
+    points = rng.uniform(-half, half, (n, 3))
+    points[np.arange(n), axis] = sign * half[axis]
+    normals = np.zeros((n, 3))
+    normals[np.arange(n), axis] = sign
+    return points, normals
+
+
+def test_shape_operators_are_zero_on_a_box_and_one_over_r_around_a_can(can):
+    box = box_model()
+    S_box = model_index(*box).shape_operators_O
+    # Every sample, edges included: a crease is not read as curvature.
+    assert np.max(np.abs(S_box)) < 1e-6
+    index = model_index(*can)
+    side = (can[0][:, 2] > 0.005) & (can[0][:, 2] < CAN_HEIGHT - 0.005)
+    S = index.shape_operators_O[side]
+    radial = can[1][side]
+    around = np.cross([0.0, 0.0, 1.0], radial)
+    curvature = np.einsum("ni,nij,nj->n", around, S, around)
+    np.testing.assert_allclose(np.median(curvature), 1 / CAN_RADIUS, rtol=0.01)
+    assert np.percentile(np.abs(curvature * CAN_RADIUS - 1), 95) < 0.05
+    # No curvature along the axis, and S m = 0.
+    assert np.percentile(np.linalg.norm(S[:, :, 2], axis=1), 95) < 0.5
+    assert np.max(np.abs(np.einsum("nij,nj->ni", S, radial))) < 1e-9
+
+
+def test_normal_rows_match_finite_differences_on_a_can(can):
+    """The contact-normal rows are the derivative of m x n as the contacts
+    slide over the (exact) cylinder and their normals turn."""
+    index = model_index(*can)
+    p = np.array([side_point(0.4, 0.05), side_point(2.0, 0.07)])
+    n = -np.array([[np.cos(0.5), np.sin(0.5), 0.1], [np.cos(2.2), np.sin(2.2), -0.2]])
+    n /= np.linalg.norm(n, axis=1, keepdims=True)
+
+    def residual(twist):
+        angle = np.linalg.norm(twist[:3])
+        R = (RotationMatrix(AngleAxis(angle, twist[:3] / angle)) if angle > 0
+             else RotationMatrix())
+        p_moved = R.multiply(p.T).T + twist[3:]
+        m = p_moved * [1, 1, 0]
+        m /= np.linalg.norm(m, axis=1, keepdims=True)
+        return np.cross(m, R.multiply(n.T).T).reshape(-1)
+
+    i, s, m = index.nearest(p)
+    J = normal_rows(m, n, s, index.shape_operators_O[i])
+    h = 1e-6
+    J_numeric = np.stack([(residual(h * e) - residual(-h * e)) / (2 * h)
+                          for e in np.eye(6)], axis=1)
+    # Rotation columns per radian, translation columns per metre (~1 / r).
+    assert np.max(np.abs(J - J_numeric)[:, :3]) < 0.02
+    assert np.max(np.abs(J - J_numeric)[:, 3:]) < 0.02 / CAN_RADIUS
+    # Without the curvature (m held fixed) they would be far off.
+    assert np.max(np.abs(J_numeric[:, 3:])) > 0.5 / CAN_RADIUS
+
+
+def test_contact_normals_leave_a_cans_axial_rotation_free():
+    """With contact normals, rotating a can about its own axis is still a
+    symmetry: it is reported free and the fit does not turn the can."""
+    points_O, normals_O = object_surface_points("can")
+    az, h = np.radians([180, -25, 0, 25]), [0.06, 0.03, 0.06, 0.09]
+    p_OC = np.c_[0.033 * np.cos(az), 0.033 * np.sin(az), h]
+    n_OC = -np.c_[np.cos(az), np.sin(az), 0 * az]  # into the object
+    X = RigidTransform(RollPitchYaw(0, 0, 0.3), [0, 0, 0])
+    fit = rectify_pose(points_O, X.multiply(p_OC.T).T, X, normals_O=normals_O,
+                       n_PC=X.rotation().multiply(n_OC.T).T)
+    assert fit.converged, fit.status
+    assert len(fit.unobservable) == 2
+    radius = model_index(points_O, normals_O).radius
+    assert _in_span(np.array([0, 0, 1.0, 0, 0, 0]), fit.unobservable, radius)
+    assert _in_span(np.array([0, 0, 0, 0, 0, 1.0]), fit.unobservable, radius)
+    # The data cannot see the turn: the initial estimate is kept.
+    turn = X.inverse().multiply(fit.X_PO).rotation().ToAngleAxis().angle()
+    assert turn < 1e-3

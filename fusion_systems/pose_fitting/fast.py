@@ -14,8 +14,11 @@ quaternion norm to fix. Extras over the paper:
   direction to the sample instead of its normal (point-to-point), so a plane
   far away does not stall them;
 - the contact-normal term (the paper's first future work): |m x n| with n the
-  measured contact normal in O, zero when the surface normal at the match is
-  parallel (or antiparallel) to it;
+  measured contact normal in O and m the surface normal where the contact
+  meets the surface (the match's normal carried to first order along the
+  surface's curvature, ``model_index.normal_maps``), zero when they are
+  parallel (or antiparallel); its Jacobian includes the turn of m as the
+  contact slides (so a can's rotation about its axis stays free);
 - a one-sided penetration term for spheres (fingertips not in contact) that
   the object must not swallow (the paper's second future work);
 - an optional prior toward the initial estimate (``prior_weight``);
@@ -133,16 +136,18 @@ class _State:
     Jacobian row in the scaled twist (L w, v) and its residual
     r = m . (p - s) along the direction m), squared (|p - s|^2), abs_r (|r|
     as floats), extra_cost (the normal, obstacle and prior terms), and those
-    terms' data when they are on.
+    terms' data when they are on (for the normal term: the contacts p and
+    normals n in O, the surface normals at the contacts and the shape
+    operators S there).
     """
 
     __slots__ = ("G", "A", "squared", "abs_r", "extra_cost",
-                 "prior", "n", "normals", "e", "obstacle")
+                 "prior", "p", "n", "normals", "S", "e", "obstacle")
 
     def __init__(self, G, A, squared, abs_r):
         self.G, self.A, self.squared, self.abs_r = G, A, squared, abs_r
         self.extra_cost = 0.0
-        self.prior = self.n = self.normals = self.e = self.obstacle = None
+        self.prior = self.p = self.n = self.normals = self.S = self.e = self.obstacle = None
 
     @property
     def contacts_only(self) -> bool:
@@ -174,7 +179,7 @@ class _Problem:
         rows = index.nearest_rows(p)
         # Each sample's plane map takes [p, 1] to [p x m / L, m, r]: the
         # whole Jacobian and the residuals in one batched product.
-        A = np.matmul(rows[:, 6:].reshape(-1, 7, 4), ph[:, :, None])[:, :, 0]
+        A = np.matmul(rows[:, 6:34].reshape(-1, 7, 4), ph[:, :, None])[:, :, 0]
         d = p - rows[:, :3]
         squared = np.add.reduce(d * d, 1)
         r_list = A[:, 6].tolist()
@@ -202,8 +207,17 @@ class _Problem:
                                           t - dR @ self.t_init])
             state.extra_cost += 0.5 * options.prior_weight * float(state.prior @ state.prior)
         if self.n_PC is not None:
+            # Each sample's normal map takes [p, 1] to the surface normal at
+            # p, m + S (p - s); a far contact keeps its sample's normal (the
+            # first-order carry means nothing that far along the surface).
+            maps = rows[:, 34:].reshape(-1, 3, 4)
+            if far:
+                maps = maps.copy()
+                maps[far, :, :3] = 0.0
+                maps[far, :, 3] = rows[far, 3:6]
+            state.p, state.S = p, maps[:, :, :3]
             state.n = self.n_PC @ G[:3, :3]
-            state.normals = rows[:, 3:6]
+            state.normals = np.matmul(maps, ph[:, :, None])[:, :, 0]
             state.e = (options.normal_weight * cross(state.normals, state.n)).reshape(-1)
             state.extra_cost += 0.5 * float(state.e @ state.e)
         if self.oh_P is not None:
@@ -229,7 +243,8 @@ class _Problem:
         AtWA = np.dot(state.A.T * weights, state.A)
         H, g = AtWA[:6, :6], AtWA[:6, 6]
         if state.e is not None:
-            Jn = options.normal_weight * normal_rows(state.normals, state.n)
+            Jn = options.normal_weight * normal_rows(state.normals, state.n,
+                                                     state.p, state.S)
             Jn[:, :3] /= L
             H += Jn.T @ Jn
             g += Jn.T @ state.e

@@ -1,4 +1,5 @@
-"""Per-model work done once: the KD-trees, normals and scale of a model cloud.
+"""Per-model work done once: the KD-trees, normals, curvature and scale of a
+model cloud.
 
 :func:`model_index` caches its result (a small LRU of the last few models)
 keyed on the arrays' identity, shape, data pointer and a checksum of a strided
@@ -22,6 +23,16 @@ from fusion_systems.pose_fitting.validation import check_model, check_normals
 _CACHE_SIZE = 8
 _CHECKSUM_ROWS = 64
 _NORMAL_NEIGHBOURS = 20
+_CURVATURE_NEIGHBOURS = 16
+# Neighbours whose normals differ by more than this lie across a crease (a
+# box's edge, a can's rim): they are left out of the curvature fit, so a
+# crease reads as the faces either side of it, not as a huge curvature.
+_CREASE_COSINE = np.cos(np.radians(30.0))
+# Principal curvatures are capped at 1 / (this many sample spacings): the
+# first-order normal then turns by at most about half a radian across the
+# gap to the next sample (scans' facets otherwise read as curvatures of
+# thousands per metre).
+_CURVATURE_CAP_SPACINGS = 3.0
 _cache: collections.OrderedDict = collections.OrderedDict()
 
 
@@ -33,6 +44,11 @@ class ModelIndex:
         points_O: (N, 3) model points in O.
         normals_O: (N, 3) unit normals, outward (given, or estimated by
             Open3D and oriented away from the centroid).
+        shape_operators_O: (N, 3, 3) the surface's shape operator (Weingarten
+            map) S at each sample, symmetric, S m = 0: a displacement dp along
+            the surface turns the normal by dm = S dp (see
+            :func:`shape_operators`). Zero on planes; 1/r across a cylinder
+            of radius r.
         tree: cKDTree over ``points_O`` (the fast method's own queries use
             Open3D's search over the same points; see :meth:`nearest_rows`).
         radius: RMS distance of the points from their centroid (m): the
@@ -43,16 +59,19 @@ class ModelIndex:
 
     points_O: np.ndarray
     normals_O: np.ndarray
+    shape_operators_O: np.ndarray
     tree: cKDTree
     radius: float
     spacing: float
     centre: np.ndarray
 
     def __post_init__(self):
-        # Points, normals and plane maps side by side: one gather per query.
+        # Points, normals, plane and normal maps side by side: one gather per query.
         object.__setattr__(self, "_table", np.hstack(
             [self.points_O, self.normals_O,
-             plane_maps(self.points_O, self.normals_O, self.radius).reshape(-1, 28)]))
+             plane_maps(self.points_O, self.normals_O, self.radius).reshape(-1, 28),
+             normal_maps(self.points_O, self.normals_O,
+                         self.shape_operators_O).reshape(-1, 12)]))
         object.__setattr__(self, "_search", _NearestSearch(self.points_O))
 
     def nearest(self, p_O: np.ndarray):
@@ -63,10 +82,10 @@ class ModelIndex:
         return index, rows[:, :3], rows[:, 3:6]
 
     def nearest_rows(self, p_O: np.ndarray) -> np.ndarray:
-        """(M, 34) rows [point (3), normal (3), plane map (7 x 4, row-major)]
-        of the nearest sample of each row of ``p_O`` (finite, M >= 1; see
-        :func:`plane_maps`): :meth:`nearest` at about half the cost, for the
-        fast method's loop."""
+        """(M, 46) rows [point (3), normal (3), plane map (7 x 4, row-major),
+        normal map (3 x 4, row-major)] of the nearest sample of each row of
+        ``p_O`` (finite, M >= 1; see :func:`plane_maps`, :func:`normal_maps`):
+        :meth:`nearest` at about half the cost, for the fast method's loop."""
         return self._table[self._search(p_O)]
 
     def surface_distances(self, p_O: np.ndarray) -> np.ndarray:
@@ -94,6 +113,69 @@ def plane_maps(points: np.ndarray, normals: np.ndarray, radius: float) -> np.nda
     K[:, 6, :3] = normals
     K[:, 6, 3] = -np.einsum("ij,ij->i", normals, points)
     return K
+
+
+def normal_maps(points: np.ndarray, normals: np.ndarray,
+                shape_operators: np.ndarray) -> np.ndarray:
+    """(N, 3, 4) per sample s with normal m and shape operator S the affine
+    map [S | m - S s] taking a point p (homogeneous) to the surface normal
+    interpolated to first order at p, m + S (p - s): the contact-normal
+    residual then varies smoothly as a contact slides past samples, as its
+    curvature-aware Jacobian says it does."""
+    maps = np.empty((len(points), 3, 4))
+    maps[:, :, :3] = shape_operators
+    maps[:, :, 3] = normals - np.einsum("nij,nj->ni", shape_operators, points)
+    return maps
+
+
+def shape_operators(points: np.ndarray, normals: np.ndarray, tree: cKDTree, *,
+                    spacing: float, k: int = _CURVATURE_NEIGHBOURS) -> np.ndarray:
+    """(N, 3, 3) shape operators S (dm = S dp for tangent dp) of a sampled
+    surface, vectorised over all samples.
+
+    At each sample, in a basis (u, v) of its tangent plane, the symmetric
+    2 x 2 S minimising sum_j |S dp_j - dm_j|^2 over its ``k`` nearest
+    neighbours j (dp, dm their position and normal differences, projected on
+    the plane), lifted back to 3 x 3 (so S m = 0). Neighbours across a crease
+    (normals more than 30 degrees apart) are left out; a small ridge, relative
+    to ``spacing``^2, makes samples with too few neighbours read as flat; the
+    principal curvatures are capped at 1 / (3 ``spacing``).
+    """
+    _, neighbours = tree.query(points, k=k + 1)
+    neighbours = neighbours[:, 1:]
+    neighbour_normals = normals[neighbours]  # (N, k, 3)
+    same_side = (neighbour_normals @ normals[:, :, None])[:, :, 0] >= _CREASE_COSINE
+    # A tangent basis: u perpendicular to m and to the axis m is least along.
+    axis = np.eye(3)[np.argmin(np.abs(normals), axis=1)]
+    u = np.cross(normals, axis)
+    u /= np.linalg.norm(u, axis=1, keepdims=True)
+    basis = np.stack([u, np.cross(normals, u)], axis=2)  # (N, 3, 2)
+    # Position and normal differences in the tangent basis (the normal's
+    # own component drops out), zero for neighbours across a crease.
+    keep = same_side[:, :, None]
+    x = ((points[neighbours] - points[:, None, :]) @ basis) * keep
+    y = ((neighbour_normals - normals[:, None, :]) @ basis) * keep
+    # Unknowns (s11, s12, s22): y1 = s11 x1 + s12 x2, y2 = s12 x1 + s22 x2.
+    x1, x2 = x[..., 0], x[..., 1]
+    a11 = np.einsum("nk,nk->n", x1, x1)
+    a22 = np.einsum("nk,nk->n", x2, x2)
+    a12 = np.einsum("nk,nk->n", x1, x2)
+    normal_matrix = np.zeros((len(points), 3, 3))
+    normal_matrix[:, 0, 0], normal_matrix[:, 0, 1] = a11, a12
+    normal_matrix[:, 1, 0], normal_matrix[:, 1, 1] = a12, a11 + a22
+    normal_matrix[:, 1, 2] = normal_matrix[:, 2, 1] = a12
+    normal_matrix[:, 2, 2] = a22
+    normal_matrix[:, [0, 1, 2], [0, 1, 2]] += 1e-3 * k * spacing**2
+    rhs = np.stack([np.einsum("nk,nk->n", x1, y[..., 0]),
+                    np.einsum("nk,nk->n", x2, y[..., 0]) + np.einsum("nk,nk->n", x1, y[..., 1]),
+                    np.einsum("nk,nk->n", x2, y[..., 1])], axis=1)
+    s11, s12, s22 = np.linalg.solve(normal_matrix, rhs[:, :, None])[:, :, 0].T
+    curvatures, axes = np.linalg.eigh(
+        np.stack([np.stack([s11, s12], 1), np.stack([s12, s22], 1)], axis=1))
+    cap = 1.0 / (_CURVATURE_CAP_SPACINGS * spacing)
+    principal = basis @ axes  # (N, 3, 2): the principal directions in O
+    return np.einsum("nad,nd,nbd->nab", principal, np.clip(curvatures, -cap, cap),
+                     principal)
 
 
 class _NearestSearch:
@@ -182,10 +264,13 @@ def model_index(model_points_O, normals_O=None) -> ModelIndex:
         normals = check_normals(normals_O, "normals_O", len(points))
     tree = cKDTree(points)
     gaps, _ = tree.query(points[:: max(1, len(points) // 2000)], k=2)
+    spacing = float(np.median(gaps[:, 1]))
     index = ModelIndex(
-        points_O=points, normals_O=normals, tree=tree,
+        points_O=points, normals_O=normals,
+        shape_operators_O=shape_operators(points, normals, tree, spacing=spacing),
+        tree=tree,
         radius=float(np.sqrt(np.mean(np.sum((points - points.mean(0))**2, 1)))),
-        spacing=float(np.median(gaps[:, 1])), centre=points.mean(axis=0))
+        spacing=spacing, centre=points.mean(axis=0))
     if key[0] is not None:
         # Keep the caller's arrays alive with the entry so their ids stay theirs.
         _cache[key] = (index, model_points_O, normals_O)

@@ -39,13 +39,25 @@ def contact_rows(p_O: np.ndarray, m_O: np.ndarray) -> np.ndarray:
     return np.concatenate([cross(p_O, m_O), m_O], axis=1)
 
 
-def normal_rows(m_O: np.ndarray, n_O: np.ndarray) -> np.ndarray:
-    """Jacobian (3M, 6) of the normal residuals m x n with respect to the
-    twist rotating the contact normals n (m held fixed): d(m x (w x n))/dw =
-    -[m]x [n]x = (m . n) I - n m^T, and 0 for the translation."""
-    rows = np.zeros((len(m_O), 3, 6))
+def normal_rows(m_O: np.ndarray, n_O: np.ndarray, p_O: np.ndarray,
+                S_O: np.ndarray) -> np.ndarray:
+    """Jacobian (3M, 6) of the normal residuals m x n with respect to a twist
+    [w, v] of the contacts p (normals n), m the surface normal where p meets
+    the surface and S (M, 3, 3) the surface's shape operator there.
+
+    The twist turns n by w x n and slides p by dp = w x p + v over the
+    surface, which turns m by S dp (its curvature: zero on a plane; on a
+    cylinder it cancels the turn of n under a rotation about the axis, so
+    that rotation stays free). With A = -[n]x S:
+    d(m x n)/dv = A and d(m x n)/dw = -A [p]x - [m]x [n]x, where
+    -[m]x [n]x = (m . n) I - n m^T and the rows of -A [p]x are p x A's rows.
+    """
+    A = -np.einsum("rjk,mj,mkc->mrc", _LEVI_CIVITA, n_O, S_O)
+    rows = np.empty((len(m_O), 3, 6))
     rows[:, :, :3] = (np.add.reduce(m_O * n_O, 1)[:, None, None] * _IDENTITY
-                      - n_O[:, :, None] * m_O[:, None, :])
+                      - n_O[:, :, None] * m_O[:, None, :]
+                      + np.einsum("ijk,mj,mrk->mri", _LEVI_CIVITA, p_O, A))
+    rows[:, :, 3:] = A
     return rows.reshape(-1, 6)
 
 
@@ -79,8 +91,9 @@ def unobservable_at(index, p_O: np.ndarray, *, n_O=None, normal_weight=0.0,
     the contact-normal rows when ``n_O`` is given. The rows are taken at the
     contacts' nearest model points, so that contacts still off the surface
     (the paper's method stops at 2.5 mm) are judged by the surface they meet."""
-    _, s, m = index.nearest(p_O)
+    i, s, m = index.nearest(p_O)
     J = contact_rows(s, m)
     if n_O is not None and normal_weight > 0:
-        J = np.vstack([J, normal_weight * normal_rows(m, n_O)])
+        J = np.vstack([J, normal_weight * normal_rows(
+            m, n_O, s, index.shape_operators_O[i])])
     return free_directions(scaled_hessian(J, index.radius), index.radius, threshold)
