@@ -1,0 +1,373 @@
+"""PoseRectifier: fuses the vision pose with the localised fingertip contacts.
+
+A discrete system at the tactile rate (100 Hz by default) wrapping
+:func:`fusion_systems.pose_fitting.rectify_pose` (paper Section IV). It works
+in the palm frame P, where a held object stays still: while two or more
+fingers report a valid contact it fits the object model to the contacts,
+starting from the vision estimate when the grasp begins and from its own
+last estimate while the grasp holds (tracking); with fewer contacts it
+passes the vision estimate through and says why in its status, unless what
+touch told is newer than any valid vision (the contacts were lost while the
+hand still occludes the object): then it holds the last fused pose in W,
+and a retried closure starts from it.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+
+import numpy as np
+from pydrake.common.value import AbstractValue
+from pydrake.math import RigidTransform, RollPitchYaw, RotationMatrix
+from pydrake.multibody.plant import MultibodyPlant
+from pydrake.systems.framework import LeafSystem
+
+from fusion_systems.pose_fitting import (PoseFit, RectifierOptions,
+                                         model_index, rectify_pose)
+
+MIN_CONTACTS = 2
+NO_ESTIMATE = "no valid vision estimate yet"
+
+
+@dataclasses.dataclass(frozen=True)
+class RectifierEstimate:
+    """The rectifier's state: everything its outputs report.
+
+    Attributes:
+        X_PO: the estimate in the palm frame P.
+        X_WO: the same estimate in W (through the palm pose of the update).
+        distances: (n,) distance of each finger's contact to the object's
+            surface at ``X_PO`` (to the nearest model point's tangent
+            plane), metres; NaN for a finger without contact.
+        status: what the last update did, in words.
+        solve_time: wall time of the last update's fit, seconds (0 when it
+            did not fit).
+        fused: whether the last update fitted the contacts.
+        from_touch: whether the last update held a fused pose after the
+            contacts were lost (no newer vision estimate).
+        grasped: whether the last update saw enough contacts to fit (the
+            next update then starts from ``X_PO``).
+        X_WO_vision: the last valid vision estimate (None before the
+            first), stood upright on the support plane when there is one.
+        X_PO_vision: ``X_WO_vision_carried`` in P (None before any vision).
+        X_WO_vision_carried: what vision alone would believe now (the
+            vision-only baseline's estimate): the last valid vision
+            estimate, latched in P while a grasp holds so it rides with the
+            palm, then kept in W where the palm left it until vision sees
+            the object again.
+        solves: how many fits so far.
+        fit: the last fit (its iteration history feeds the Fig. 4 plot).
+        p_PC_fit: (n, 3) the contacts of the last fit, NaN for the fingers
+            it did not use.
+    """
+
+    X_PO: RigidTransform
+    X_WO: RigidTransform
+    distances: np.ndarray
+    status: str
+    solve_time: float = 0.0
+    fused: bool = False
+    from_touch: bool = False
+    grasped: bool = False
+    X_WO_vision: RigidTransform | None = None
+    X_PO_vision: RigidTransform | None = None
+    X_WO_vision_carried: RigidTransform = RigidTransform()
+    solves: int = 0
+    fit: PoseFit | None = None
+    p_PC_fit: np.ndarray | None = None
+
+
+class PoseRectifier(LeafSystem):
+    """Rectifies the vision pose of a grasped object with fingertip contacts.
+
+    .. pydrake_system::
+
+        name: PoseRectifier
+        input_ports:
+        - X_WO_vision
+        - vision_valid
+        - p_PC
+        - n_PC
+        - valid
+        - fingertip_p_PT
+        - body_poses
+        output_ports:
+        - X_PO
+        - X_WO
+        - distances
+        - status
+        - solve_time
+        - fit
+        - valid
+        - X_WO_vision_carried
+
+    Inputs: ``X_WO_vision`` (abstract RigidTransform) and ``vision_valid``
+    (1) from the vision estimator; ``p_PC``, ``n_PC`` (3n, contact points and
+    normals in P), ``valid`` (n, 1.0 where a finger is in contact) and
+    ``fingertip_p_PT`` (3n, the tip sphere centres in P) from the contact
+    localiser; ``body_poses`` (the plant's) for the palm pose X_WP.
+
+    Outputs, all from state: ``X_PO`` and ``X_WO`` (abstract RigidTransform),
+    ``distances`` (n, metres, NaN without contact), ``status`` (abstract
+    str), ``solve_time`` (1, seconds of the last fit), ``fit`` (abstract,
+    the last ``PoseFit`` or None), ``valid`` (1, 1.0 once there is an
+    estimate: a vision pose has been seen) and ``X_WO_vision_carried``
+    (abstract RigidTransform: the held vision pose, riding with the palm
+    while the grasp holds; what vision alone would say, for comparison).
+
+    The vision estimate is held while the vision estimator reports it
+    invalid (the hand occludes the object), so the last valid one is used.
+    The fingers not in contact enter the fit as obstacles (their tip
+    centres in P), so it does not push the object into them.
+    """
+
+    def __init__(self, *, plant: MultibodyPlant, palm_body_name: str,
+                 model_points_O: np.ndarray,
+                 model_normals_O: np.ndarray | None = None,
+                 num_fingers: int = 4, period: float = 0.01,
+                 method: str = "fast",
+                 options: RectifierOptions | None = None,
+                 enabled: bool = True, refit_distance: float = 2.5e-4,
+                 support_z_W: float | None = None):
+        """
+        Args:
+            plant: the (finalised) plant whose ``body_poses`` are wired in.
+            palm_body_name: the body whose frame is the palm frame P.
+            model_points_O: (N, 3) the object model's surface points in O.
+            model_normals_O: (N, 3) their outward normals, or None.
+            num_fingers: n, the number of fingertips.
+            period: the update period, seconds (1 / tactile rate).
+            method: passed to ``rectify_pose``.
+            options: passed to ``rectify_pose``.
+            enabled: False gives the vision-only baseline: no fit; the
+                outputs are ``X_WO_vision_carried`` (the vision pose at grasp
+                time rides with the palm, and stays where the palm left it
+                until vision sees the object again).
+            refit_distance: while tracking, the fit is redone only when a
+                contact has moved this far in P (m) since the last fit, or
+                the set of fingers in contact changed; a still grasp keeps
+                its estimate without solving again.
+            support_z_W: the height in W of the plane the object stands
+                upright on until it is grasped (the table top), or None.
+                Each vision estimate is then stood upright on it (its x, y
+                and yaw kept), as vision alone would use it; and so is the
+                first fit of each grasp, since the contacts of a side grasp
+                leave the height along the object's axis free (and, on a
+                symmetric object, even which end is up); tracking keeps it.
+        """
+        super().__init__()
+        points = np.asarray(model_points_O, float)
+        if points.ndim != 2 or points.shape[1] != 3 or len(points) < 3:
+            raise ValueError(
+                f"model_points_O must be (N, 3) with N >= 3, got {points.shape}")
+        if model_normals_O is not None:
+            model_normals_O = np.asarray(model_normals_O, float)
+            if model_normals_O.shape != points.shape:
+                raise ValueError(
+                    "model_normals_O must match model_points_O's shape "
+                    f"{points.shape}, got {model_normals_O.shape}")
+        if num_fingers < 1:
+            raise ValueError(f"num_fingers must be >= 1, got {num_fingers}")
+        if not period > 0:
+            raise ValueError(f"period must be positive, got {period}")
+        if not refit_distance >= 0:
+            raise ValueError(
+                f"refit_distance must be >= 0, got {refit_distance}")
+        self._refit_distance = float(refit_distance)
+        self._support_z_W = None if support_z_W is None else float(support_z_W)
+        self._points_O = points
+        self._normals_O = model_normals_O
+        # The fit's own model index (cached by rectify_pose too): distances
+        # to the sampled surface, point-to-plane.
+        self._index = model_index(points, model_normals_O)
+        self._n = int(num_fingers)
+        self._method = method
+        self._options = options
+        self._enabled = bool(enabled)
+        self._palm_index = int(plant.GetBodyByName(palm_body_name).index())
+
+        n = self._n
+        self._X_WO_vision_port = self.DeclareAbstractInputPort(
+            "X_WO_vision", AbstractValue.Make(RigidTransform()))
+        self._vision_valid_port = self.DeclareVectorInputPort("vision_valid", 1)
+        self._p_PC_port = self.DeclareVectorInputPort("p_PC", 3 * n)
+        self._n_PC_port = self.DeclareVectorInputPort("n_PC", 3 * n)
+        self._valid_port = self.DeclareVectorInputPort("valid", n)
+        self._p_PT_port = self.DeclareVectorInputPort("fingertip_p_PT", 3 * n)
+        self._body_poses_port = self.DeclareAbstractInputPort(
+            "body_poses", AbstractValue.Make([RigidTransform()]))
+
+        initial = RectifierEstimate(
+            X_PO=RigidTransform(), X_WO=RigidTransform(),
+            distances=np.full(n, np.nan),
+            status=NO_ESTIMATE)
+        self._state_index = self.DeclareAbstractState(
+            AbstractValue.Make(initial))
+        self.DeclarePeriodicUnrestrictedUpdateEvent(period, 0.0, self._update)
+
+        state = {self.abstract_state_ticket(self._state_index)}
+
+        def output(name, model, field):
+            def calc(context, value):
+                value.set_value(getattr(self._estimate(context), field))
+            return self.DeclareAbstractOutputPort(
+                name, lambda: AbstractValue.Make(model), calc,
+                prerequisites_of_calc=state)
+
+        self._X_PO_port = output("X_PO", RigidTransform(), "X_PO")
+        self._X_WO_port = output("X_WO", RigidTransform(), "X_WO")
+        self._distances_port = self.DeclareVectorOutputPort(
+            "distances", n,
+            lambda context, out: out.SetFromVector(
+                self._estimate(context).distances),
+            prerequisites_of_calc=state)
+        self._status_port = output("status", "", "status")
+        self._solve_time_port = self.DeclareVectorOutputPort(
+            "solve_time", 1,
+            lambda context, out: out.SetAtIndex(
+                0, self._estimate(context).solve_time),
+            prerequisites_of_calc=state)
+        self._fit_port = self.DeclareAbstractOutputPort(
+            "fit", lambda: AbstractValue.Make(object()),
+            lambda context, value: value.set_value(self._estimate(context).fit),
+            prerequisites_of_calc=state)
+        self._X_WO_vision_carried_port = output(
+            "X_WO_vision_carried", RigidTransform(), "X_WO_vision_carried")
+        self._estimate_valid_port = self.DeclareVectorOutputPort(
+            "valid", 1,
+            lambda context, out: out.SetAtIndex(
+                0, float(self._estimate(context).X_WO_vision is not None)),
+            prerequisites_of_calc=state)
+
+    def _estimate(self, context) -> RectifierEstimate:
+        return context.get_abstract_state(self._state_index).get_value()
+
+    def estimate(self, context) -> RectifierEstimate:
+        """The current estimate (this system's state) in ``context``."""
+        return self._estimate(context)
+
+    def _distances(self, X_PO: RigidTransform, p_PC: np.ndarray,
+                   mask: np.ndarray) -> np.ndarray:
+        distances = np.full(self._n, np.nan)
+        if mask.any():
+            p_OC = X_PO.inverse().multiply(p_PC[mask].T).T
+            distances[mask] = self._index.surface_distances(p_OC)
+        return distances
+
+    def _upright_on_support(self, X_WO: RigidTransform) -> RigidTransform:
+        """X_WO turned upright (its yaw kept) and moved along +z of W so the
+        model's lowest point is on the support plane."""
+        R_WO = RotationMatrix.MakeZRotation(
+            RollPitchYaw(X_WO.rotation()).yaw_angle())
+        z_W = (R_WO.matrix() @ self._points_O.T)[2]
+        p_WO = X_WO.translation().copy()
+        p_WO[2] = self._support_z_W - z_W.min()
+        return RigidTransform(R_WO, p_WO)
+
+    def _update(self, context, state) -> None:
+        previous = self._estimate(context)
+        X_WO_vision = previous.X_WO_vision
+        vision_now = self._vision_valid_port.Eval(context)[0] > 0.5
+        if vision_now:
+            X_WO_vision = self._X_WO_vision_port.Eval(context)
+            if self._support_z_W is not None:
+                X_WO_vision = self._upright_on_support(X_WO_vision)
+        X_WP = self._body_poses_port.Eval(context)[self._palm_index]
+        p_PC = self._p_PC_port.Eval(context).reshape(self._n, 3)
+        n_PC = self._n_PC_port.Eval(context).reshape(self._n, 3)
+        mask = self._valid_port.Eval(context) > 0.5
+        p_PT = self._p_PT_port.Eval(context).reshape(self._n, 3)
+        count = int(mask.sum())
+        # The grasp held at the previous update: the object has not moved in
+        # P, so the last estimate is the best start (tracking).
+        tracking = previous.grasped
+        # What vision alone would believe, in P: latched while the grasp
+        # holds, then kept in W until a new vision estimate comes.
+        X_PO_vision = None
+        if count >= MIN_CONTACTS and tracking:
+            X_PO_vision = previous.X_PO_vision
+        elif X_WO_vision is not None and (vision_now or
+                                          previous.X_PO_vision is None):
+            X_PO_vision = X_WP.inverse() @ X_WO_vision
+        elif X_WO_vision is not None:
+            X_PO_vision = X_WP.inverse() @ previous.X_WO_vision_carried
+
+        def store(X_PO, status, **kwargs):
+            state.get_mutable_abstract_state(self._state_index).set_value(
+                RectifierEstimate(
+                    X_PO=X_PO, X_WO=X_WP @ X_PO,
+                    distances=self._distances(X_PO, p_PC, mask),
+                    status=status, X_WO_vision=X_WO_vision,
+                    X_PO_vision=X_PO_vision,
+                    X_WO_vision_carried=(previous.X_WO if X_PO_vision is None
+                                         else X_WP @ X_PO_vision),
+                    solves=previous.solves + kwargs.pop("new_solves", 0),
+                    **kwargs))
+
+        if X_WO_vision is None and not tracking:
+            store(X_WP.inverse() @ previous.X_WO, NO_ESTIMATE)
+            return
+        # What touch told (a fit, or one held since) is newer than a vision
+        # estimate that is not valid now (the hand occludes the object, or
+        # the camera is off): a new grasp starts from it, and without one
+        # it is kept in W.
+        touch_is_newer = self._enabled and (
+            previous.fused or previous.from_touch) and not vision_now
+        if tracking:
+            X_PO_start = previous.X_PO
+        elif touch_is_newer:
+            X_PO_start = X_WP.inverse() @ previous.X_WO
+        else:
+            X_PO_start = X_WP.inverse() @ X_WO_vision
+        if count < MIN_CONTACTS and not self._enabled:
+            store(X_PO_vision, "vision only (rectifier off): "
+                  f"{count} valid contact(s)")
+            return
+        if count < MIN_CONTACTS:
+            if touch_is_newer:
+                store(X_PO_start, f"holding the last fused pose: {count} "
+                      f"valid contact(s), need {MIN_CONTACTS} to fit, and no "
+                      "newer vision", from_touch=True)
+            else:
+                store(X_WP.inverse() @ X_WO_vision,
+                      f"vision pass-through: {count} valid contact(s), "
+                      f"need {MIN_CONTACTS} to fit")
+            return
+        if not self._enabled:
+            store(X_PO_vision, "vision only (rectifier off): the vision pose "
+                  f"rides with the palm, {count} contacts", grasped=True)
+            return
+        if tracking and previous.p_PC_fit is not None:
+            moved = np.linalg.norm(p_PC - previous.p_PC_fit, axis=1)
+            same_fingers = np.array_equal(mask, np.isfinite(moved))
+            if same_fingers and np.all(moved[mask] <= self._refit_distance):
+                store(previous.X_PO, f"fused {count} contacts (tracking, "
+                      "contacts still)", fused=True, grasped=True,
+                      fit=previous.fit, p_PC_fit=previous.p_PC_fit)
+                return
+        start = time.perf_counter()
+        try:
+            fit = rectify_pose(
+                self._points_O, p_PC[mask], X_PO_start, method=self._method,
+                n_PC=n_PC[mask], normals_O=self._normals_O,
+                options=self._options, obstacles_P=p_PT[~mask])
+        except (ValueError, RuntimeError) as error:  # never crash the run
+            store(X_PO_start, f"fit failed ({error}); kept the "
+                  f"{'last' if tracking else 'vision'} estimate", grasped=True)
+            return
+        X_PO = fit.X_PO
+        if not tracking and self._support_z_W is not None:
+            # The grasp begins with the object standing on the table: keep
+            # the fit's position and heading, not a tilt (or a turn upside
+            # down, which side contacts on a symmetric object allow).
+            X_PO = X_WP.inverse() @ self._upright_on_support(X_WP @ X_PO)
+        solve_time = time.perf_counter() - start
+        p_PC_fit = np.where(mask[:, None], p_PC, np.nan)
+        start_name = ("tracking" if tracking else
+                      "from touch" if touch_is_newer else "from vision")
+        store(X_PO,
+              f"fused {count} contacts ({start_name}, {fit.iterations} "
+              "iterations)",
+              solve_time=solve_time, fused=True, grasped=True, fit=fit,
+              p_PC_fit=p_PC_fit, new_solves=1)

@@ -1,0 +1,284 @@
+"""One simulated grasp-and-place trial, scored on the object's true pose.
+
+``run_trial(scenario)`` builds the station, simulates until the controller
+is done (or the scenario's duration), and returns a :class:`TrialResult`
+whose ``summary`` is the JSON record of ``fusion-sim run``; ``write_outputs``
+saves it with the time series (CSV), the plots (PNG), the Diagram's Graphviz
+source (and PNG when ``dot`` is installed) and, when a Meshcat recorded the
+run, the self-contained HTML replay.
+
+The pose errors are taken at the moment of placing: when the controller
+latches the object's pose in the palm to plan the placement (the start of
+its "transport" phase); if the trial never got there, at the last sample
+with the object in the hand (two or more contacts), else at its last
+sample.
+"""
+
+import dataclasses
+import json
+import math
+import shutil
+import subprocess
+import time
+from pathlib import Path
+
+import numpy as np
+from pydrake.common.yaml import yaml_dump_typed
+from pydrake.geometry import Meshcat
+from pydrake.math import RigidTransform
+from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
+from scipy.spatial import cKDTree
+
+from fusion_systems.pose_fitting import ModelIndex, model_index
+from fusion_systems.scenario import Scenario
+from fusion_systems.station import FusionStationHandles, MakeFusionStation
+from fusion_systems.systems.pose_rectifier import NO_ESTIMATE
+from fusion_systems.visualization.plots import (plot_contact_distances,
+                                                plot_pose_errors)
+from fusion_systems.visualization.timeseries import TrialLog, pose_from_row
+
+# The controller phase that latches the placement's estimate.
+PLACING_PHASE = "transport"
+FINAL_PHASES = ("done", "failed")
+# Simulated time after the controller is done, for the object to settle.
+SETTLE_TIME = 0.3
+# Model points used for ADD-S.
+ADD_S_POINTS = 2000
+
+
+def pose_error(X_est: RigidTransform, X_true: RigidTransform) -> dict:
+    """Translation (mm) and rotation (deg) error of an estimate."""
+    dp = np.linalg.norm(X_est.translation() - X_true.translation())
+    angle = (X_true.rotation().inverse() @ X_est.rotation()).ToAngleAxis().angle()
+    return {"translation_mm": 1e3 * float(dp),
+            "rotation_deg": math.degrees(float(angle))}
+
+
+def add_s(points_O: np.ndarray, X_est: RigidTransform,
+          X_true: RigidTransform, surface: ModelIndex | None = None) -> float:
+    """ADD-S (mm): the mean distance from each model point at the estimate
+    to the model at the true pose (symmetry-aware).
+
+    With ``surface`` (the model's index, dense points with normals) the
+    distance is to the surface the points sample (the nearest point's
+    tangent plane), so the sampling density puts no floor under it: a can
+    turned about its axis scores ~0, not half a sample spacing.
+    """
+    p_WE = X_est.multiply(points_O.T).T
+    if surface is not None:
+        p_OE = X_true.inverse().multiply(p_WE.T).T
+        return 1e3 * float(np.mean(surface.surface_distances(p_OE)))
+    distances, _ = cKDTree(X_true.multiply(points_O.T).T).query(p_WE)
+    return 1e3 * float(np.mean(distances))
+
+
+def tilt_deg(X_WO: RigidTransform) -> float:
+    """The angle between the object's +z and the world's +z (deg)."""
+    z = X_WO.rotation().col(2)
+    return math.degrees(math.acos(float(np.clip(z[2], -1.0, 1.0))))
+
+
+@dataclasses.dataclass
+class TrialResult:
+    """A finished trial.
+
+    Attributes:
+        summary: the ``summary.json`` record.
+        log: the time series.
+        errors: per-sample errors {"vision"|"fused": {key: (T,) array}}.
+        handles: the station's handles.
+        diagram: the station.
+        html: the Meshcat recording as one HTML page (None without Meshcat).
+    """
+
+    summary: dict
+    log: TrialLog
+    errors: dict
+    handles: FusionStationHandles
+    diagram: object
+    html: str | None = None
+
+
+def _placing_index(log: TrialLog) -> int | None:
+    """The first sample of the placing phase; failing that, the last one
+    with the object held (two or more contacts); failing that, the last."""
+    for i, phase in enumerate(log.phase):
+        if phase == PLACING_PHASE:
+            return i
+    held = np.flatnonzero(log.valid.sum(axis=1) >= 2) if len(log.time) else []
+    if len(held):
+        return int(held[-1])
+    return len(log.time) - 1 if len(log.time) else None
+
+
+def _errors(log: TrialLog, points_O, X_BO, surface) -> dict:
+    """Per-sample errors; NaN before the first estimate."""
+    errors = {}
+    for name, rows in (("vision", log.X_WO_vision), ("fused", log.X_WO_fused)):
+        keys = {"translation_mm": [], "rotation_deg": [], "add_s_mm": []}
+        for est, true, status in zip(rows, log.X_WO_true, log.status):
+            if status == NO_ESTIMATE:
+                for values in keys.values():
+                    values.append(np.nan)
+                continue
+            X_true = pose_from_row(true) @ X_BO
+            X_est = pose_from_row(est)
+            e = pose_error(X_est, X_true)
+            keys["translation_mm"].append(e["translation_mm"])
+            keys["rotation_deg"].append(e["rotation_deg"])
+            keys["add_s_mm"].append(add_s(points_O, X_est, X_true, surface))
+        errors[name] = {k: np.array(v) for k, v in keys.items()}
+    return errors
+
+
+def run_trial(scenario: Scenario, *, scenario_name: str = "",
+              meshcat: Meshcat | None = None,
+              duration: float | None = None) -> TrialResult:
+    """Simulates one trial and scores it.
+
+    Args:
+        scenario: the scenario.
+        scenario_name: recorded in the summary.
+        meshcat: visualise (and record) the run in it.
+        duration: simulated seconds (default: the scenario's); the run ends
+            earlier, ``SETTLE_TIME`` after the controller is done or failed.
+    """
+    start = time.perf_counter()
+    diagram, handles = MakeFusionStation(scenario, meshcat)
+    simulator = Simulator(diagram)
+    ApplySimulatorConfig(scenario.simulator_config, simulator)
+    context = simulator.get_mutable_context()
+    done_port = diagram.GetOutputPort("controller.done")
+    duration = scenario.simulation_duration if duration is None else duration
+    if meshcat is not None:
+        meshcat.StartRecording()
+    build_seconds = time.perf_counter() - start
+    cpu_start = time.process_time()
+    simulator.Initialize()
+    t_done = None
+    step = 0.25
+    while context.get_time() < duration - 1e-9:
+        simulator.AdvanceTo(min(duration, context.get_time() + step))
+        if t_done is None and done_port.Eval(context)[0] > 0.5:
+            t_done = context.get_time()
+            duration = min(duration, t_done + SETTLE_TIME)
+    sim_wall = time.perf_counter() - start - build_seconds
+    sim_cpu = time.process_time() - cpu_start
+    html = None
+    if meshcat is not None:
+        meshcat.StopRecording()
+        meshcat.PublishRecording()
+        html = meshcat.StaticHtml()
+
+    log = handles.logger.log()
+    model = handles.vision_model
+    stride = max(1, len(model.points_O) // ADD_S_POINTS)
+    points_O = model.points_O[::stride]
+    errors = _errors(log, points_O, handles.X_BO,
+                     model_index(model.points_O, model.normals_O))
+    i = _placing_index(log)
+    plant = handles.plant
+    plant_context = plant.GetMyContextFromRoot(context)
+    X_WO_final = plant.EvalBodyPoseInWorld(
+        plant_context, handles.object_body) @ handles.X_BO
+    phase = diagram.GetOutputPort("controller.phase").Eval(context)
+    target = handles.p_W_target
+    placement_error = float(np.linalg.norm(
+        X_WO_final.translation()[:2] - target[:2]))
+    on_table = abs(X_WO_final.translation()[2] - target[2]) < 0.005
+    success = bool(phase == "done" and on_table
+                   and tilt_deg(X_WO_final) <= scenario.success.max_tilt_deg
+                   and placement_error <= scenario.success.max_distance_m)
+    estimate = handles.rectifier.estimate(
+        handles.rectifier.GetMyContextFromRoot(context))
+    solve_times = log.solve_time[log.solve_time > 0]
+
+    def at_placing(name):
+        if i is None or not np.isfinite(errors[name]["add_s_mm"][i]):
+            return None
+        return {k: round(float(v[i]), 3) for k, v in errors[name].items()}
+
+    distances = log.distances[i] if i is not None else np.array([np.nan])
+    translation_m, rotation_rad = scenario.sample_calibration_error()
+    summary = {
+        "scenario": scenario_name,
+        "seed": scenario.random_seed,
+        "success": success,
+        "placement_error_mm": round(1e3 * placement_error, 2),
+        "vision_error": at_placing("vision"),
+        "fused_error": at_placing("fused"),
+        "mean_contact_distance_mm": (
+            round(1e3 * float(np.nanmean(distances)), 3)
+            if np.isfinite(distances).any() else None),
+        "rectifier": {
+            "enabled": scenario.rectifier.enabled,
+            "solves": int(estimate.solves),
+            "median_time_ms": (round(1e3 * float(np.median(solve_times)), 3)
+                               if len(solve_times) else None),
+        },
+        "sim_seconds": round(float(context.get_time()), 3),
+        "wall_seconds": round(sim_wall, 2),
+        # This process's CPU time for the simulation: the wall time less
+        # what other processes on the machine took.
+        "cpu_seconds": round(sim_cpu, 2),
+        "real_time_factor": round(float(context.get_time()) / sim_wall, 3),
+        "build_seconds": round(build_seconds, 2),
+        "t_placing": round(float(log.time[i]), 3) if i is not None else None,
+        "final_phase": phase,
+        "controller_status":
+            diagram.GetOutputPort("controller.status").Eval(context),
+        "final_tilt_deg": round(tilt_deg(X_WO_final), 2),
+        "calibration": {
+            "checkerboard_error_mm": round(
+                1e3 * handles.calibration.translation_error_m, 2),
+            "injected_translation_mm": round(1e3 * translation_m, 2),
+            "injected_rotation_deg": round(math.degrees(rotation_rad), 3),
+        },
+    }
+    return TrialResult(summary=summary, log=log, errors=errors,
+                       handles=handles, diagram=diagram, html=html)
+
+
+def write_outputs(result: TrialResult, out_dir, *, scenario: Scenario
+                  ) -> list[Path]:
+    """Writes summary.json, timeseries.csv, scenario.yaml, pose_errors.png,
+    contact_distances.png (when the rectifier fitted), diagram.dot,
+    diagram.png (when ``dot`` is installed) and recording.html (when the run
+    was recorded) into ``out_dir``; returns the paths written."""
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    written = []
+
+    def path(name):
+        written.append(out / name)
+        return out / name
+
+    path("summary.json").write_text(json.dumps(result.summary, indent=2) + "\n")
+    path("scenario.yaml").write_text(yaml_dump_typed(scenario))
+    log, errors = result.log, result.errors
+    finger_names = result.handles.finger_names
+    extra = {f"{name}_{key}": values
+             for name in ("vision", "fused")
+             for key, values in errors[name].items()}
+    log.write_csv(path("timeseries.csv"), finger_names=finger_names,
+                  extra_columns=extra)
+    t_placing = result.summary["t_placing"]
+    plot_pose_errors(path("pose_errors.png"), time=log.time,
+                     vision_errors=errors["vision"],
+                     fused_errors=errors["fused"],
+                     grasped=log.valid.sum(axis=1) >= 2 if len(log.time) else None,
+                     t_place=t_placing)
+    if log.fits:
+        _, fit, fingers = log.fits[0]
+        plot_contact_distances(
+            path("contact_distances.png"), history=fit.history,
+            finger_names=[finger_names[k] for k in fingers],
+            tolerance=scenario.rectifier.options.tolerance)
+    dot = result.diagram.GetGraphvizString(max_depth=1)
+    path("diagram.dot").write_text(dot)
+    if shutil.which("dot"):
+        subprocess.run(["dot", "-Tpng", str(out / "diagram.dot"), "-o",
+                        str(path("diagram.png"))], check=True)
+    if result.html is not None:
+        path("recording.html").write_text(result.html)
+    return written

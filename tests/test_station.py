@@ -1,0 +1,106 @@
+"""The station smoke tests, as Drake's hardware_sim tests do: the `Defaults`
+and `OneOfEverything` scenarios build and simulate about 0.1 s; the ports
+are exported, the calibration comes from the checkerboard, and the injected
+calibration error is what the vision estimate suffers from."""
+
+import numpy as np
+import pytest
+from pydrake.geometry import Meshcat, MeshcatParams
+from pydrake.systems.analysis import Simulator
+
+from conftest import needs_shared_data
+from fusion_systems.scenario import load_scenario
+from fusion_systems.station import MakeFusionStation
+from fusion_systems.trial import pose_error
+
+DURATION = 0.1
+EXPORTED = ("camera0.rgb_image", "camera0.depth_image", "vision.X_WO",
+            "vision.valid", "vision.status", "sensors.wrenches",
+            "contacts.p_WC", "contacts.valid", "rectifier.X_WO",
+            "rectifier.X_PO", "rectifier.status", "rectifier.distances",
+            "rectifier.solve_time", "controller.phase", "controller.status",
+            "controller.done", "plant.body_poses", "plant.contact_results")
+
+
+def _simulate(scenario, meshcat=None):
+    diagram, handles = MakeFusionStation(scenario, meshcat)
+    simulator = Simulator(diagram)
+    simulator.AdvanceTo(DURATION)
+    return diagram, handles, simulator.get_context()
+
+
+@pytest.fixture(scope="module", params=[
+    "Defaults", "OneOfEverything",
+    pytest.param("YcbSoupCan", marks=needs_shared_data)])
+def run(request):
+    scenario = load_scenario(scenario_name=request.param)
+    return (request.param, scenario) + _simulate(scenario)
+
+
+def test_scenario_runs(run):
+    name, scenario, diagram, handles, context = run
+    assert context.get_time() == pytest.approx(DURATION)
+    for port in EXPORTED:
+        assert diagram.HasOutputPort(port), port
+    # The first camera frame gave a vision estimate that the rectifier
+    # passes through (no contact yet) and the controller observes.
+    assert diagram.GetOutputPort("vision.valid").Eval(context)[0] == 1.0
+    assert diagram.GetOutputPort("vision.status").Eval(context) == "ok"
+    status = diagram.GetOutputPort("rectifier.status").Eval(context)
+    assert status.startswith("vision pass-through: 0 valid contact"), status
+    assert diagram.GetOutputPort("controller.phase").Eval(context) in (
+        "observe", "pregrasp")
+    assert np.all(diagram.GetOutputPort("contacts.valid").Eval(context) == 0)
+    # The logger sampled at the tactile rate.
+    log = handles.logger.log()
+    assert len(log.time) == pytest.approx(
+        DURATION * scenario.rates.tactile_hz + 1, abs=1)
+
+
+def test_calibration_from_the_checkerboard(run):
+    name, scenario, diagram, handles, context = run
+    calibrated = pose_error(handles.X_WC_calibrated, handles.X_WC_true)
+    assert calibrated["translation_mm"] < 5.0
+    assert calibrated["rotation_deg"] < 0.5
+    injected_m, injected_rad = scenario.sample_calibration_error()
+    believed = pose_error(handles.X_WC_believed, handles.X_WC_calibrated)
+    assert believed["translation_mm"] == pytest.approx(1e3 * injected_m,
+                                                       abs=1e-6)
+    assert believed["rotation_deg"] == pytest.approx(
+        np.degrees(injected_rad), abs=1e-6)
+
+
+def test_vision_error_follows_the_calibration_error(run):
+    name, scenario, diagram, handles, context = run
+    plant = handles.plant
+    X_WO_true = plant.EvalBodyPoseInWorld(
+        plant.GetMyContextFromRoot(context), handles.object_body) @ handles.X_BO
+    error = pose_error(diagram.GetOutputPort("vision.X_WO").Eval(context),
+                       X_WO_true)
+    if name == "Defaults":  # a calibrated camera: vision is good
+        assert error["translation_mm"] < 10.0
+    else:  # 2-4 cm of injected calibration error
+        assert error["translation_mm"] > 10.0
+
+
+def test_diagram_source_names_the_systems(run):
+    diagram = run[2]
+    dot = diagram.GetGraphvizString(max_depth=1)
+    for name in ("vision", "sensors", "localiser", "rectifier", "controller",
+                 "plant", "rgbd_sensor_camera0"):
+        assert name in dot
+
+
+def test_meshcat_shows_estimates_and_records():
+    meshcat = Meshcat(MeshcatParams(port=0))
+    scenario = load_scenario(scenario_name="Default")
+    meshcat.StartRecording(set_visualizations_while_recording=False)
+    _simulate(scenario, meshcat)
+    meshcat.StopRecording()
+    meshcat.PublishRecording()
+    for path in ("vision_estimate", "fused_estimate", "contacts/0/normal",
+                 "point_cloud"):
+        assert meshcat.HasPath(f"/fusion/{path}"), path
+    # One self-contained page holding the scene and its animation.
+    html = meshcat.StaticHtml()
+    assert html.startswith("<!DOCTYPE html>") and len(html) > 100_000
