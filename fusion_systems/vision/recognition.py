@@ -269,6 +269,9 @@ class _ModelIndex:
         self.size = len(descriptors)
         if self.size:
             self.matcher.add([descriptors])
+            # FLANN's randomised trees draw from OpenCV's global RNG: seed it
+            # so the forest (and so the matches) do not depend on call order.
+            cv2.setRNGSeed(0)
             self.matcher.train()
 
 
