@@ -32,7 +32,7 @@ $(STAMP): pyproject.toml | system-packages
 	touch $(STAMP)
 
 demo: setup
-	DRAKE_ALLOW_NETWORK=meshcat $(PY) benchmarks/rectifier.py --json $(RESULTS)/rectifier.json --plot $(RESULTS)/rectifier_fig4.png
+	DRAKE_ALLOW_NETWORK=meshcat $(VENV)/bin/fusion-sim run --out $(RESULTS)/default
 
 test: setup
 	DRAKE_ALLOW_NETWORK=meshcat $(PY) -m pytest -q -ra

@@ -19,6 +19,9 @@ def test_default_grasp_places_the_can_upright_at_the_target():
     # Touch corrected the 3 cm / 2 degree calibration error.
     assert summary["rectifier"]["solves"] >= 1
     vision, fused = summary["vision_error"], summary["fused_error"]
-    assert vision["add_s_mm"] >= 10.0, summary
+    # Vision alone is off by a centimetre or more (the table prior already
+    # fixes its height); the fused estimate meets the 2 mm ADD-S.
+    assert vision["translation_mm"] >= 10.0, summary
+    assert fused["add_s_mm"] <= 2.0, summary
     assert fused["add_s_mm"] < vision["add_s_mm"], summary
     assert fused["translation_mm"] < vision["translation_mm"], summary

@@ -11,19 +11,24 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 
 from fusion_systems import hand
+from fusion_systems.grasping import HandArmKinematics
 from fusion_systems.paths import SCENARIOS_DIR
 from fusion_systems.systems.grasp_controller import GraspController, GraspControllerConfig
 
 FAST = dict(observe_time=0.02, pregrasp_duration=0.05, approach_duration=0.05,
             close_duration=0.1, release_duration=0.05, retreat_duration=0.05,
-            squeeze_duration=0.05, lift_duration=0.05)
+            squeeze_duration=0.05, lift_duration=0.05,
+            # The fed-back arm tracks perfectly: integral action would only
+            # wind up on these fast motions and move the palm off the plan.
+            arm_integral_gain=0.0)
 Q_HOME = np.array([hand.HOME_POSITIONS[j] for j in hand.ALL_JOINTS])
 
 
-def _run(controller, *, X_WO=None, valid=None, wrenches=None, until=1.0):
+def _run(controller, *, X_WO=None, valid=None, wrenches=None, until=1.0, on_phase=None):
     """Runs the controller with fixed inputs and a perfectly tracking arm
     (its desired state fed back as the plant state); returns the phases seen,
-    the status at the end and the controller's context."""
+    the status at the end and the controller's context. ``on_phase(phases,
+    context)`` is called whenever the phase changes (to change inputs)."""
     builder = DiagramBuilder()
     builder.AddSystem(controller)
     builder.Connect(controller.get_desired_state_output_port(),
@@ -43,6 +48,8 @@ def _run(controller, *, X_WO=None, valid=None, wrenches=None, until=1.0):
         phase = controller.get_phase_output_port().Eval(context)
         if not phases or phases[-1] != phase:
             phases.append(phase)
+            if on_phase is not None:
+                on_phase(phases, context)
     return phases, controller.get_status_output_port().Eval(context), context
 
 
@@ -105,6 +112,55 @@ def test_thumb_and_a_finger_squeeze_and_lift():
                              wrenches=_wrenches(["thumb", "middle"]), until=0.6)
     assert phases[:7] == ["observe", "pregrasp", "approach", "close", "squeeze", "lift",
                           "transport"], status
+
+
+def _squeeze_with_estimate_jump(p_jump_W, *, revert_on_reopen=False):
+    """A thumb+middle grasp of a can estimated at (0.5, 0, 0) whose estimate
+    moves by p_jump_W once the squeeze begins (touch corrects it); with
+    revert_on_reopen the input falls back to the first estimate (as vision
+    would) while the hand reopens. Returns the phases, the status and the
+    palm poses the arm closed at."""
+    controller = GraspController(GraspControllerConfig(max_regrasps=2, **FAST))
+    X_WO = RigidTransform([0.5, 0, 0])
+    X_WO_touch = RigidTransform(np.add([0.5, 0, 0], p_jump_W))
+    kin = HandArmKinematics()
+    closed_at = []
+
+    def on_phase(phases, context):
+        port = controller.get_X_WO_estimate_input_port()
+        if phases[-1] == "squeeze":
+            port.FixValue(context, AbstractValue.Make(X_WO_touch))
+        elif phases[-1] == "reopen" and revert_on_reopen:
+            port.FixValue(context, AbstractValue.Make(X_WO))
+        elif phases[-1] == "close":
+            q = controller.get_desired_state_output_port().Eval(context)[:16]
+            closed_at.append(kin.palm_pose(q))
+
+    phases, status, _ = _run(controller, X_WO=X_WO, wrenches=_wrenches(["thumb", "middle"]),
+                             until=1.2, on_phase=on_phase)
+    return phases, status, closed_at
+
+
+@pytest.mark.parametrize("revert_on_reopen", [False, True])
+def test_estimate_far_from_the_planned_grasp_regrasps_from_it(revert_on_reopen):
+    jump = np.array([0.0, 0.015, 0.0])      # touch: 15 mm off the planned grasp
+    phases, status, closed_at = _squeeze_with_estimate_jump(
+        jump, revert_on_reopen=revert_on_reopen)
+    assert phases[:9] == ["observe", "pregrasp", "approach", "close", "squeeze", "reopen",
+                          "approach", "close", "squeeze"], status
+    assert phases.count("reopen") == 1 and "lift" in phases, phases
+    # The second closure is planned from the estimate latched at the re-grasp,
+    # even when the input falls back to the old one while the hand is open.
+    assert len(closed_at) == 2
+    p_PO_first = closed_at[0].inverse().multiply(np.array([0.5, 0, 0]))
+    p_PO_second = closed_at[1].inverse().multiply(np.add([0.5, 0, 0], jump))
+    np.testing.assert_allclose(p_PO_second, p_PO_first, atol=2e-3)
+
+
+def test_estimate_near_the_planned_grasp_goes_on_to_lift():
+    phases, status, closed_at = _squeeze_with_estimate_jump([0.0, 0.002, 0.0])
+    assert phases[:6] == ["observe", "pregrasp", "approach", "close", "squeeze", "lift"], status
+    assert "reopen" not in phases and len(closed_at) == 1
 
 
 def test_config_rejects_bad_values():

@@ -69,9 +69,20 @@ class GraspControllerConfig:
     # Touch-down: the fingers carry less than this fraction of the lifted load.
     touch_load_fraction: float = 0.5
     # Retries after a closure that found too few contacts, and the palm shift
-    # (m) per retry towards the side that touched.
+    # (m) per retry towards the side that touched; before a retry or a
+    # re-grasp the palm backs off regrasp_backoff (m) as the hand opens.
     max_retries: int = 2
     retry_shift: float = 0.015
+    # Re-grasp from touch: after this much squeeze (s; time for the fused
+    # estimate to update) the object centre, estimated in the palm frame, is
+    # compared with where the planned grasp expects it; further off than
+    # regrasp_threshold (m, ignoring the offset along the object's up axis)
+    # reopens and re-plans from the estimate latched then, at most
+    # max_regrasps times. The lift waits for the check.
+    regrasp_settle: float = 0.08
+    regrasp_threshold: float = 0.005
+    regrasp_backoff: float = 0.03
+    max_regrasps: int = 2
     # Integral action (1/s) on the arm joints against gravity sag, and its cap.
     arm_integral_gain: float = 3.0
     arm_integral_limit: float = 0.05
@@ -111,6 +122,13 @@ class _Memory:
     X_PO: RigidTransform | None = None
     shift_W: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(3))
     retries: int = 0
+    # The palm pose the current grasp was planned to close at; the re-grasps
+    # made so far; whether this squeeze has been checked against the plan;
+    # and whether m.X_WO was latched from touch (plan from it, not the input).
+    X_WP_plan: RigidTransform | None = None
+    regrasps: int = 0
+    checked: bool = False
+    latched: bool = False
     arm_integral: np.ndarray = dataclasses.field(
         default_factory=lambda: np.zeros(len(hand.ARM_JOINTS)))
     load0: float = 0.0
@@ -126,7 +144,11 @@ class GraspController(LeafSystem):
     ``observe_time``) -> pregrasp -> approach -> close (each finger closes
     until its sensor reads |f| > contact_force; fewer than two contacts or no
     thumb contact -> reopen and retry, shifted towards what touched) ->
-    squeeze (fingers to grip_force, thumb held just past contact) -> lift ->
+    squeeze (fingers to grip_force, thumb held just past contact; after
+    ``regrasp_settle``, if the estimate now puts the object more than
+    ``regrasp_threshold`` from where the planned grasp expects it in the palm
+    frame, reopen, back off and re-plan from that estimate, latched, at most
+    ``max_regrasps`` times) -> lift ->
     transport -> place (lower until the fingers feel the table take the load)
     -> release -> retreat -> done. ``failed`` holds still and says why.
     Arm motions are cubic joint-space trajectories between IK solutions.
@@ -327,14 +349,15 @@ class GraspController(LeafSystem):
         if m.phase in ("pregrasp", "reopen"):
             if not arm_done or (m.phase == "reopen" and np.any(m.closure > 0)):
                 return m
-            X_WO = self._estimate(context)
+            X_WO = None if m.latched else self._estimate(context)
             X_WO = m.X_WO if X_WO is None else X_WO
             grasp = self._plan_grasp(X_WO, m.shift_W)
             q_grasp = self._checked_ik(self._full_q(q_arm_now, m.closure),
                                        grasp.X_WP_grasp, "grasp")
             traj = self._arm_traj(t, [q_arm_now, q_grasp[:n_arm]], [cfg.approach_duration])
             return self._go(m, t, "approach", "approaching the grasp", arm_traj=traj,
-                            X_WO=X_WO, closure_rate=np.zeros(_N))
+                            X_WO=X_WO, X_WP_plan=self._kin.palm_pose(q_grasp),
+                            closure_rate=np.zeros(_N))
 
         if m.phase == "approach":
             if not arm_done:
@@ -358,7 +381,7 @@ class GraspController(LeafSystem):
             found = ~np.isnan(contact) & m.confirmed_seen
             if found[_THUMB] and found.sum() >= 2:
                 return self._go(m, t, "squeeze",
-                                f"{int(found.sum())} contacts; squeezing")
+                                f"{int(found.sum())} contacts; squeezing", checked=False)
             return self._retry(m, t, q_arm_now, found)
 
         if m.phase in _HOLDING:
@@ -371,7 +394,12 @@ class GraspController(LeafSystem):
                                     lost_since=lost_since)
 
         if m.phase == "squeeze":
-            if elapsed < cfg.squeeze_duration:
+            if not m.checked and elapsed >= cfg.regrasp_settle:
+                m = dataclasses.replace(m, checked=True)
+                offset, X_WO_now = self._grasp_offset(context, q, m)
+                if offset > cfg.regrasp_threshold and m.regrasps < cfg.max_regrasps:
+                    return self._regrasp(m, t, q_arm_now, X_WO_now, offset)
+            if elapsed < cfg.squeeze_duration or not m.checked:
                 return m
             q_plan = self._full_q(q_arm_now, m.closure)
             X_WP = self._kin.palm_pose(q_plan)
@@ -454,6 +482,30 @@ class GraspController(LeafSystem):
         X_WO = m.X_WO if X_WO is None else X_WO
         return self._kin.palm_pose(q).inverse() @ X_WO
 
+    def _grasp_offset(self, context, q, m) -> tuple[float, RigidTransform | None]:
+        """How far (m) the estimated object centre is from where the planned
+        grasp expects it, in the palm frame and ignoring the object's up axis
+        (a side grasp does not fix it); and the estimate X_WO now."""
+        X_WO = self._estimate(context)
+        if X_WO is None or m.X_WO is None or m.X_WP_plan is None:
+            return 0.0, None
+        X_WP = self._kin.palm_pose(q)
+        X_PO_now = self._X_PO_estimate(context, q, m)
+        X_PO_plan = m.X_WP_plan.inverse() @ m.X_WO
+        d_P = X_PO_now.translation() - X_PO_plan.translation()
+        z_P = X_PO_now.rotation().col(2)
+        d_P = d_P - np.dot(d_P, z_P) * z_P
+        return float(np.linalg.norm(d_P)), X_WP @ X_PO_now
+
+    def _regrasp(self, m, t, q_arm_now, X_WO_now, offset) -> _Memory:
+        """Reopens and re-plans from X_WO_now, latched: while the hand is
+        open the estimate input may fall back on vision."""
+        return self._reopen(m, t, q_arm_now,
+                            f"re-grasp {m.regrasps + 1}: touch puts the object "
+                            f"{offset * 1e3:.1f} mm from the planned grasp",
+                            X_WO=X_WO_now, latched=True, shift_W=np.zeros(3),
+                            regrasps=m.regrasps + 1)
+
     def _squeeze_rates(self, m, magnitudes) -> np.ndarray:
         cfg = self._config
         rate = np.clip(cfg.squeeze_gain * (cfg.grip_force - magnitudes),
@@ -480,16 +532,23 @@ class GraspController(LeafSystem):
         else:
             step = R_WP.col(0)           # nothing touched: object further away
         shift = m.shift_W + cfg.retry_shift * np.array([step[0], step[1], 0.0])
-        X_WP = self._kin.palm_pose(self._full_q(q_arm_now, m.closure))
-        X_back = RigidTransform(X_WP.rotation(),
-                                X_WP.translation() - 0.03 * X_WP.rotation().col(0))
-        q_back = self._checked_ik(self._full_q(q_arm_now, m.closure), X_back, "back-off")
+        return self._reopen(m, t, q_arm_now, f"retry {m.retries + 1}: contacts {names}",
+                            shift_W=shift, retries=m.retries + 1)
+
+    def _reopen(self, m, t, q_arm_now, status, **changes) -> _Memory:
+        """Opens the hand while the palm backs off regrasp_backoff along -x_P;
+        the next approach is planned when both are done."""
+        cfg = self._config
+        q_now = self._full_q(q_arm_now, m.closure)
+        X_WP = self._kin.palm_pose(q_now)
+        X_back = RigidTransform(X_WP.rotation(), X_WP.translation()
+                                - cfg.regrasp_backoff * X_WP.rotation().col(0))
+        q_back = self._checked_ik(q_now, X_back, "back-off")
         traj = self._arm_traj(t, [q_arm_now, q_back[:len(hand.ARM_JOINTS)]],
                               [cfg.release_duration])
-        return self._go(m, t, "reopen", f"retry {m.retries + 1}: contacts {names}",
-                        arm_traj=traj, shift_W=shift, retries=m.retries + 1,
+        return self._go(m, t, "reopen", status, arm_traj=traj,
                         closure_rate=np.full(_N, -1.0 / cfg.release_duration),
-                        contact_closure=np.full(_N, np.nan))
+                        contact_closure=np.full(_N, np.nan), **changes)
 
     def _retreat(self, m, t, q_arm_now, phase, status) -> _Memory:
         cfg = self._config
