@@ -49,8 +49,7 @@ class ModelIndex:
             the surface turns the normal by dm = S dp (see
             :func:`shape_operators`). Zero on planes; 1/r across a cylinder
             of radius r.
-        tree: cKDTree over ``points_O`` (the fast method's own queries use
-            Open3D's search over the same points; see :meth:`nearest_rows`).
+        tree: cKDTree over ``points_O``.
         radius: RMS distance of the points from their centroid (m): the
             length that makes rotations and translations comparable.
         spacing: Median distance between neighbouring samples (m).
@@ -72,7 +71,6 @@ class ModelIndex:
              plane_maps(self.points_O, self.normals_O, self.radius).reshape(-1, 28),
              normal_maps(self.points_O, self.normals_O,
                          self.shape_operators_O).reshape(-1, 12)]))
-        object.__setattr__(self, "_search", _NearestSearch(self.points_O))
 
     def nearest(self, p_O: np.ndarray):
         """Nearest model point of each row of ``p_O``: (indices, points,
@@ -84,9 +82,9 @@ class ModelIndex:
     def nearest_rows(self, p_O: np.ndarray) -> np.ndarray:
         """(M, 46) rows [point (3), normal (3), plane map (7 x 4, row-major),
         normal map (3 x 4, row-major)] of the nearest sample of each row of
-        ``p_O`` (finite, M >= 1; see :func:`plane_maps`, :func:`normal_maps`):
-        :meth:`nearest` at about half the cost, for the fast method's loop."""
-        return self._table[self._search(p_O)]
+        ``p_O`` (finite, M >= 1; see :func:`plane_maps`, :func:`normal_maps`),
+        for the fast method's loop."""
+        return self._table[self.tree.query(p_O)[1]]
 
     def surface_distances(self, p_O: np.ndarray) -> np.ndarray:
         """Distances (m) of ``p_O`` to the surface the samples describe: to
@@ -176,35 +174,6 @@ def shape_operators(points: np.ndarray, normals: np.ndarray, tree: cKDTree, *,
     principal = basis @ axes  # (N, 3, 2): the principal directions in O
     return np.einsum("nad,nd,nbd->nab", principal, np.clip(curvatures, -cap, cap),
                      principal)
-
-
-class _NearestSearch:
-    """Exact nearest neighbours by Open3D's KD-tree (nanoflann).
-
-    It returns the same neighbours as ``cKDTree.query``, but for the handful
-    of contacts of a grasp a query costs about half as much: cKDTree's cost
-    there is its Python-level argument handling (~25 us a call on this
-    machine), not the search (~1 us a point). Inputs are not checked (the
-    fast method's are finite by construction).
-    """
-
-    def __init__(self, points: np.ndarray):
-        import open3d as o3d  # imported here: it takes a second or so
-
-        self._points = points
-        self._from_numpy = o3d.core.Tensor.from_numpy
-        self._search = o3d.core.nns.NearestNeighborSearch(o3d.core.Tensor(points))
-        if not self._search.knn_index():
-            raise RuntimeError("Open3D could not build the nearest-neighbour index")
-
-    def __reduce__(self):
-        # Open3D's index does not pickle (a ModelIndex sent to a worker
-        # process): rebuild it there from the points.
-        return (_NearestSearch, (self._points,))
-
-    def __call__(self, p: np.ndarray) -> np.ndarray:
-        query = self._from_numpy(np.ascontiguousarray(p, dtype=np.float64))
-        return self._search.knn_search(query, 1)[0].numpy()[:, 0]
 
 
 def plane_distances(p, s, m, spacing: float) -> np.ndarray:
