@@ -43,7 +43,8 @@ from pydrake.systems.primitives import ConstantVectorSource
 from fusion_systems import hand, objects
 from fusion_systems.contact_sensing import FingertipSensorConfig
 from fusion_systems.systems.contact_localiser import ContactLocaliser
-from fusion_systems.systems.fingertip_sensors import FingertipForceSensors
+from fusion_systems.systems.fingertip_sensors import (ConnectFingertipSensors,
+                                                       FingertipForceSensors)
 
 TIME_STEP = 1e-3
 CONTROL_PERIOD = 0.01
@@ -132,13 +133,7 @@ class GraspRun:
                               ("nano17", FingertipSensorConfig(seed=seed))):
             sensors = builder.AddSystem(FingertipForceSensors(
                 plant, infos, config=config, model_instance=self.model))
-            builder.Connect(plant.get_reaction_forces_output_port(),
-                            sensors.reaction_forces_input)
-            builder.Connect(plant.get_body_poses_output_port(), sensors.body_poses_input)
-            builder.Connect(plant.get_body_spatial_accelerations_output_port(),
-                            sensors.body_spatial_accelerations_input)
-            builder.Connect(plant.get_body_spatial_velocities_output_port(),
-                            sensors.body_spatial_velocities_input)
+            ConnectFingertipSensors(builder, plant, sensors)
             localiser = builder.AddSystem(ContactLocaliser(
                 plant, infos, palm_body_name=hand.PALM_BODY, model_instance=self.model))
             builder.Connect(sensors.wrenches_output, localiser.wrenches_input)

@@ -29,7 +29,8 @@ from pydrake.systems.framework import DiagramBuilder
 
 from fusion_systems import hand, objects
 from fusion_systems.contact_sensing import FingertipSensorConfig
-from fusion_systems.systems.fingertip_sensors import FingertipForceSensors
+from fusion_systems.systems.fingertip_sensors import (ConnectFingertipSensors,
+                                                       FingertipForceSensors)
 
 TIME_STEP = 1e-3
 
@@ -57,12 +58,7 @@ def build(*, with_sensor: bool):
     if with_sensor:
         sensors = builder.AddSystem(FingertipForceSensors(
             plant, hand.fingertip_infos(), config=FingertipSensorConfig(), model_instance=model))
-        builder.Connect(plant.get_reaction_forces_output_port(), sensors.reaction_forces_input)
-        builder.Connect(plant.get_body_poses_output_port(), sensors.body_poses_input)
-        builder.Connect(plant.get_body_spatial_accelerations_output_port(),
-                        sensors.body_spatial_accelerations_input)
-        builder.Connect(plant.get_body_spatial_velocities_output_port(),
-                        sensors.body_spatial_velocities_input)
+        ConnectFingertipSensors(builder, plant, sensors)
     return builder.Build(), plant, sensors, np.r_[q, 0 * q]
 
 

@@ -38,7 +38,8 @@ from fusion_systems.model_store.database import ModelDatabase
 from fusion_systems.model_store.record import ObjectModel
 from fusion_systems.scenario import Scenario, to_record
 from fusion_systems.systems.contact_localiser import ContactLocaliser
-from fusion_systems.systems.fingertip_sensors import FingertipForceSensors
+from fusion_systems.systems.fingertip_sensors import (ConnectFingertipSensors,
+                                                       FingertipForceSensors)
 from fusion_systems.systems.grasp_controller import GraspController
 from fusion_systems.systems.pose_rectifier import PoseRectifier
 from fusion_systems.systems.vision_estimator import (VisionPoseEstimator,
@@ -280,14 +281,7 @@ def MakeFusionStation(scenario: Scenario, meshcat: Meshcat | None = None
         plant, infos, model_instance=hand_arm,
         config=to_record(scenario.sensor_noise.fingertip,
                          seed=scenario.random_seed)))
-    builder.Connect(plant.get_reaction_forces_output_port(),
-                    sensors.GetInputPort("reaction_forces"))
-    builder.Connect(plant.get_body_poses_output_port(),
-                    sensors.GetInputPort("body_poses"))
-    builder.Connect(plant.get_body_spatial_accelerations_output_port(),
-                    sensors.GetInputPort("body_spatial_accelerations"))
-    builder.Connect(plant.get_body_spatial_velocities_output_port(),
-                    sensors.GetInputPort("body_spatial_velocities"))
+    ConnectFingertipSensors(builder, plant, sensors)
 
     localiser = add("localiser", ContactLocaliser(
         plant, infos, palm_body_name=hand.PALM_BODY, model_instance=hand_arm,

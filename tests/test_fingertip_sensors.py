@@ -20,7 +20,7 @@ from fusion_systems import hand
 from fusion_systems.contact_sensing import Sphere, localise_contact
 from fusion_systems.contact_sensing.noise import CounterRng
 from fusion_systems.paths import PROJECT_ROOT
-from fusion_systems.systems.fingertip_sensors import (FingertipForceSensors,
+from fusion_systems.systems.fingertip_sensors import (ConnectFingertipSensors, FingertipForceSensors,
                                                       FingertipSensorConfig)
 
 X_DJp = RigidTransform(RollPitchYaw(0.4, 0.7, -0.2), [0.01, 0.0, 0.05])  # on distal
@@ -60,12 +60,7 @@ def _build(*, base="weld", config=FingertipSensorConfig.noise_free(), box_on_top
     plant.Finalize()
     sensors = builder.AddSystem(FingertipForceSensors(
         plant, [("tip", "tip_ft", "tip", TIP)], config=config))
-    builder.Connect(plant.get_reaction_forces_output_port(), sensors.reaction_forces_input)
-    builder.Connect(plant.get_body_poses_output_port(), sensors.body_poses_input)
-    builder.Connect(plant.get_body_spatial_accelerations_output_port(),
-                    sensors.body_spatial_accelerations_input)
-    builder.Connect(plant.get_body_spatial_velocities_output_port(),
-                    sensors.body_spatial_velocities_input)
+    ConnectFingertipSensors(builder, plant, sensors)
     diagram = builder.Build()
     return diagram, plant, sensors
 
@@ -201,12 +196,7 @@ def test_four_moving_fingertips_each_read_their_own_load():
     sensors = builder.AddSystem(FingertipForceSensors(
         plant, hand.fingertip_infos(), config=FingertipSensorConfig.noise_free(),
         model_instance=model))
-    builder.Connect(plant.get_reaction_forces_output_port(), sensors.reaction_forces_input)
-    builder.Connect(plant.get_body_poses_output_port(), sensors.body_poses_input)
-    builder.Connect(plant.get_body_spatial_accelerations_output_port(),
-                    sensors.body_spatial_accelerations_input)
-    builder.Connect(plant.get_body_spatial_velocities_output_port(),
-                    sensors.body_spatial_velocities_input)
+    ConnectFingertipSensors(builder, plant, sensors)
     diagram = builder.Build()
     context = diagram.CreateDefaultContext()
     plant_context = plant.GetMyMutableContextFromRoot(context)

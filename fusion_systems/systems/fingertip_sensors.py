@@ -16,8 +16,8 @@ from pydrake.systems.framework import BasicVector, LeafSystem
 from fusion_systems.contact_sensing.noise import (CounterRng, FingertipSensorConfig,
                                                   draw_bias, measure, step_drift)
 
-__all__ = ["FingertipForceSensors", "FingertipSensorConfig", "Fingertip",
-           "resolve_fingertips"]
+__all__ = ["ConnectFingertipSensors", "FingertipForceSensors",
+           "FingertipSensorConfig", "Fingertip", "resolve_fingertips"]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -271,3 +271,16 @@ _EPSILON[[0, 2, 1], [2, 1, 0], [1, 0, 2]] = -1.0
 
 def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return np.einsum("ijk,...j,...k->...i", _EPSILON, a, b)
+
+
+def ConnectFingertipSensors(builder, plant: MultibodyPlant,
+                            sensors: FingertipForceSensors) -> None:
+    """Connects the four plant outputs ``sensors`` reads (reaction forces,
+    body poses, spatial accelerations and velocities)."""
+    builder.Connect(plant.get_reaction_forces_output_port(),
+                    sensors.reaction_forces_input)
+    builder.Connect(plant.get_body_poses_output_port(), sensors.body_poses_input)
+    builder.Connect(plant.get_body_spatial_accelerations_output_port(),
+                    sensors.body_spatial_accelerations_input)
+    builder.Connect(plant.get_body_spatial_velocities_output_port(),
+                    sensors.body_spatial_velocities_input)
