@@ -30,7 +30,7 @@ from pydrake.geometry import Meshcat
 from pydrake.math import RigidTransform
 from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
 
-from fusion_systems.grasping.phases import HOLDING, PLACING, Phase
+from fusion_systems.grasping.phases import CARRIED, HOLDING, PLACING, Phase
 from fusion_systems.metrics import add, add_s, pose_errors, poses_from_rows
 from fusion_systems.pose_fitting import model_index
 from fusion_systems.scenario import Scenario
@@ -314,7 +314,7 @@ def _tracking(handles: FusionStationHandles, log: TrialLog, context):
     X_PO_true = np.linalg.inv(X_WP_true) @ X_true
     phases = np.array([str(p) for p in log.phase])
     held = np.isin(phases, [p.value for p in HOLDING])
-    carried = np.isin(phases, [Phase.LIFT.value, Phase.TRANSPORT.value])
+    carried = np.isin(phases, [p.value for p in CARRIED])
     estimates = {
         "fused": (track.X_WO_filter, track.filter_valid),
         "vision_only": (track.X_WO_vision, track.vision_valid),

@@ -374,6 +374,15 @@ Slip:
   directives: [*table, *table_weld, *board, *board_weld, *hand_arm_compliant, *hand_arm_weld,
                { add_model: { name: can, file: "package://fusion_systems/objects/can/can_slippery.sdf" } }]
 
+# The in-hand re-grasp: once the can is lifted, the index, middle and ring
+# fingers let go and close on it again one at a time (the thumb and two
+# fingers hold it meanwhile), so the contacts change while it is held; the
+# camera, the tracker and the filter follow it through.
+Regrip:
+  <<: [*paper_experiment, *vision_acquired, *ft_calibration, *compliant_tips, *tip_model, *kinematics, *support_plane, *tracking_on]
+  controller:
+    regrip_fingers: [index, middle, ring]
+
 # Default with a second Kinect-like camera on the other side of the table
 # (the paper's future work: "a second 3D camera"), looking at the object
 # and the checkerboard from (0.92, 0, 0.55) towards (0.5, -0.1, 0.03). It is

@@ -2,8 +2,10 @@
 the can that a miscalibrated camera sees, touch corrects the estimate, and
 the can is placed upright at the target, judged on its true pose."""
 
+import numpy as np
 import pytest
 
+from fusion_systems import hand
 from fusion_systems.scenario import load_scenario
 from fusion_systems.trial import run_trial
 
@@ -44,3 +46,31 @@ def test_realistic_default_places_the_can_and_touch_helps():
         assert (fused["median_translation_mm"]
                 < 0.5 * vision["median_translation_mm"]), summary
         assert fused["median_add_s_mm"] < vision["median_add_s_mm"], summary
+
+
+@pytest.mark.slow
+def test_regrip_changes_the_contacts_while_the_can_is_held():
+    """Regrip (issue 11's in-hand re-grasp): once lifted, the index, middle
+    and ring fingers let go and touch again one at a time while the thumb
+    holds; the can stays in the hand and is placed upright, and the filter
+    (vision and touch) follows it better than vision alone."""
+    result = run_trial(load_scenario(scenario_name="Regrip"),
+                       scenario_name="Regrip")
+    summary, log = result.summary, result.log
+    assert summary["final_phase"] == "done", summary["controller_status"]
+    regrip = np.array([p == "regrip" for p in log.phase])
+    assert regrip.any(), summary["controller_status"]
+    touching = log.valid[regrip] > 0.5
+    thumb = hand.FINGER_NAMES.index("thumb")
+    assert touching[:, thumb].all()
+    for finger in ("index", "middle", "ring"):
+        k = hand.FINGER_NAMES.index(finger)
+        assert not touching[:, k].all() and touching[-1, k], finger
+    # One finger at a time: at least three contacts throughout.
+    assert touching.sum(axis=1).min() >= 3
+    assert summary["placement_error_mm"] < 10.0, summary
+    assert summary["final_tilt_deg"] < 5.0, summary
+    assert summary["in_hand_motion"] is not None
+    fused = summary["tracking"]["fused"]
+    vision = summary["tracking"]["vision_only"]
+    assert fused["median_translation_mm"] < vision["median_translation_mm"]

@@ -25,11 +25,13 @@ FAST = dict(observe_time=0.02, pregrasp_duration=0.05, approach_duration=0.05,
 Q_HOME = np.array([hand.HOME_POSITIONS[j] for j in hand.ALL_JOINTS])
 
 
-def _run(controller, *, X_WO=None, valid=None, wrenches=None, until=1.0, on_phase=None):
+def _run(controller, *, X_WO=None, valid=None, wrenches=None, until=1.0, on_phase=None,
+         on_tick=None):
     """Runs the controller with fixed inputs and a perfectly tracking arm
     (its desired state fed back as the plant state); returns the phases seen,
     the status at the end and the controller's context. ``on_phase(phases,
-    context)`` is called whenever the phase changes (to change inputs)."""
+    context)`` is called whenever the phase changes (to change inputs),
+    ``on_tick(phase, context)`` after every control period."""
     builder = DiagramBuilder()
     builder.AddSystem(controller)
     builder.Connect(controller.get_desired_state_output_port(),
@@ -51,6 +53,8 @@ def _run(controller, *, X_WO=None, valid=None, wrenches=None, until=1.0, on_phas
             phases.append(phase)
             if on_phase is not None:
                 on_phase(phases, context)
+        if on_tick is not None:
+            on_tick(phase, context)
     return phases, controller.get_status_output_port().Eval(context), context
 
 
@@ -169,6 +173,44 @@ def test_config_rejects_bad_values():
         GraspControllerConfig(close_duration=-1.0)
     with pytest.raises(ValueError, match="p_W_target"):
         GraspControllerConfig(p_W_target=(0.1, 0.2))
+    for fingers in (["thumb"], ["index", "index"], ["pinky"]):
+        with pytest.raises(ValueError, match="regrip_fingers"):
+            GraspControllerConfig(regrip_fingers=fingers)
+
+
+def test_regrip_lets_go_one_finger_at_a_time_then_carries_on():
+    """Once lifted, each named finger opens and closes again in turn while
+    the thumb and the others keep their grip; then transport. The object is
+    rigid here: a finger feels it while its MCP is at least as closed as
+    when the re-grip began."""
+    controller = GraspController(GraspControllerConfig(
+        regrip_fingers=["index", "ring"], regrip_duration=0.1,
+        regrip_settle=0.1, **FAST))
+    mcp = {f: hand.ALL_JOINTS.index(f"{f}_mcp") for f in hand.FINGER_NAMES}
+    closures, touch_at = [], {}
+
+    def on_tick(phase, context):
+        if phase != "regrip":
+            return
+        q = controller.get_desired_state_output_port().Eval(context)[:16]
+        if not touch_at:
+            touch_at.update({f: q[j] - 1e-3 for f, j in mcp.items()})
+        closures.append({f: touch_at[f] - q[j] for f, j in mcp.items()})
+        controller.get_wrenches_input_port().FixValue(context, _wrenches(
+            [f for f in hand.FINGER_NAMES if q[mcp[f]] >= touch_at[f]]))
+
+    phases, status, _ = _run(
+        controller, X_WO=RigidTransform([0.5, 0, 0]),
+        wrenches=_wrenches(hand.FINGER_NAMES), until=2.0, on_tick=on_tick)
+    assert phases[:8] == ["observe", "pregrasp", "approach", "close", "squeeze",
+                          "lift", "regrip", "transport"], status
+    opened = {f: max(c[f] for c in closures) for f in hand.FINGER_NAMES}
+    # Each re-gripped finger's MCP opens by regrip_opening of its sweep
+    # (0.15 x 1.1 rad); the thumb and the middle finger keep their grip.
+    assert opened["index"] > 0.1 and opened["ring"] > 0.1, opened
+    assert opened["thumb"] < 2e-3 and opened["middle"] < 2e-3, opened
+    # One at a time: the ring finger lets go only once the index is back.
+    assert max(min(c["index"], c["ring"]) for c in closures) < 2e-3
 
 
 def _grasp_demo_module():

@@ -6,8 +6,8 @@ control tick; the ``GraspController`` system only reads its ports into a
 :class:`GraspInputs`, calls it, and writes the result. Phases::
 
     observe -> pregrasp -> approach -> close (-> reopen -> approach ...)
-    -> squeeze (-> reopen: re-grasp from touch) -> lift -> transport
-    -> place -> release -> retreat -> done; failed on any error.
+    -> squeeze (-> reopen: re-grasp from touch) -> lift (-> regrip)
+    -> transport -> place -> release -> retreat -> done; failed on any error.
 """
 
 import dataclasses
@@ -34,6 +34,7 @@ class Phase(enum.StrEnum):
     REOPEN = "reopen"
     SQUEEZE = "squeeze"
     LIFT = "lift"
+    REGRIP = "regrip"
     TRANSPORT = "transport"
     PLACE = "place"
     RELEASE = "release"
@@ -43,7 +44,10 @@ class Phase(enum.StrEnum):
 
 
 # The phases with the object in the hand.
-HOLDING = frozenset({Phase.SQUEEZE, Phase.LIFT, Phase.TRANSPORT, Phase.PLACE})
+HOLDING = frozenset({Phase.SQUEEZE, Phase.LIFT, Phase.REGRIP, Phase.TRANSPORT,
+                     Phase.PLACE})
+# The phases with the object carried clear of the table.
+CARRIED = frozenset({Phase.LIFT, Phase.REGRIP, Phase.TRANSPORT})
 # The phases that end a trial.
 FINAL = frozenset({Phase.DONE, Phase.FAILED})
 # The phase whose start latches the estimate the placement is planned from.
@@ -117,6 +121,15 @@ class GraspControllerConfig:
     regrasp_backoff: float = 0.03
     # Re-grasps at most.
     max_regrasps: int = 2
+    # In-hand re-grip once lifted (issue 11's in-hand re-grasp): these
+    # fingers, one at a time, open by regrip_opening (of their sweep) over
+    # regrip_duration, close again until touch, and squeeze back for
+    # regrip_settle before the next one lets go; the thumb holds throughout,
+    # so the contacts change while the object is held. Empty: no re-grip.
+    regrip_fingers: list[str] = dataclasses.field(default_factory=list)
+    regrip_opening: float = 0.15
+    regrip_duration: float = 0.3
+    regrip_settle: float = 0.4
     # Integral action (1/s) on the arm joints against gravity sag.
     arm_integral_gain: float = 3.0
     # Cap of the integral action (rad).
@@ -138,6 +151,13 @@ class GraspControllerConfig:
             raise ValueError("GraspControllerConfig.p_W_target must be 3 "
                              f"numbers, got {self.p_W_target!r}")
         self.p_W_target = [float(v) for v in self.p_W_target]
+        fingers = [f for f in hand.FINGER_NAMES if f != "thumb"]
+        if (not all(f in fingers for f in self.regrip_fingers)
+                or len(set(self.regrip_fingers)) != len(self.regrip_fingers)):
+            raise ValueError(
+                "GraspControllerConfig.regrip_fingers must name distinct "
+                f"fingers among {fingers} (the thumb holds), got "
+                f"{self.regrip_fingers!r}")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -195,6 +215,11 @@ class GraspMemory:
     # The grasp last planned: its parameters and what its predicted
     # contacts leave free (the JSON record of :meth:`GraspSequencer.choose`).
     grasp_choice: dict | None = None
+    # The re-grip: which of regrip_fingers lets go now, its stage ("open",
+    # "close", "settle") and when that began.
+    regrip: int = 0
+    regrip_stage: str = "open"
+    regrip_since: float = 0.0
 
 
 @dataclasses.dataclass(frozen=True)
@@ -249,7 +274,8 @@ class GraspSequencer:
             Phase.OBSERVE: self._observe, Phase.PREGRASP: self._plan_approach,
             Phase.REOPEN: self._plan_approach, Phase.APPROACH: self._approach,
             Phase.CLOSE: self._close, Phase.SQUEEZE: self._squeeze,
-            Phase.LIFT: self._lift, Phase.TRANSPORT: self._transport,
+            Phase.LIFT: self._lift, Phase.REGRIP: self._regrip,
+            Phase.TRANSPORT: self._transport,
             Phase.PLACE: self._place, Phase.RELEASE: self._release,
             Phase.RETREAT: self._retreat_done}
 
@@ -401,6 +427,54 @@ class GraspSequencer:
         cfg = self.config
         if not k.arm_done or k.elapsed < cfg.lift_duration + 0.2:
             return m
+        if cfg.regrip_fingers:
+            return self._go(m, k.inputs.t, Phase.REGRIP,
+                            f"re-gripping: {cfg.regrip_fingers[0]} lets go",
+                            regrip=0, regrip_stage="open",
+                            regrip_since=k.inputs.t)
+        return self._start_transport(m, k)
+
+    def _regrip(self, m, k: _Tick):
+        """One finger at a time: open, close until touch, settle; then the
+        next, and after the last, transport (planned from the estimate the
+        new contacts gave). The others squeeze as in every holding phase."""
+        cfg = self.config
+        name = cfg.regrip_fingers[m.regrip]
+        finger = hand.FINGER_NAMES.index(name)
+        t = k.inputs.t
+        since = t - m.regrip_since
+        rate = m.closure_rate.copy()
+        if m.regrip_stage == "open":
+            if since < cfg.regrip_duration:
+                rate[finger] = -cfg.regrip_opening / cfg.regrip_duration
+                return dataclasses.replace(m, closure_rate=rate)
+            return dataclasses.replace(
+                m, regrip_stage="close", regrip_since=t,
+                status=f"re-gripping: {name} closes again")
+        if m.regrip_stage == "close":
+            # Back in touch, or as long as the sweep to the closed hand takes.
+            if not k.touching[finger] and since < cfg.close_duration:
+                rate[finger] = 1.0 / cfg.close_duration
+                return dataclasses.replace(m, closure_rate=rate)
+            contact = m.contact_closure.copy()
+            contact[finger] = m.closure[finger]
+            return dataclasses.replace(
+                m, regrip_stage="settle", regrip_since=t,
+                contact_closure=contact,
+                status=(f"re-gripping: {name} " + (
+                    "touches again" if k.touching[finger]
+                    else "found nothing")))
+        if since < cfg.regrip_settle:
+            return m
+        if m.regrip + 1 < len(cfg.regrip_fingers):
+            following = cfg.regrip_fingers[m.regrip + 1]
+            return dataclasses.replace(
+                m, regrip=m.regrip + 1, regrip_stage="open", regrip_since=t,
+                status=f"re-gripping: {following} lets go")
+        return self._start_transport(m, k)
+
+    def _start_transport(self, m, k: _Tick):
+        cfg = self.config
         X_PO = self._X_PO_estimate(m, k)
         q_above = self._place_ik(k.inputs.q, X_PO, cfg.place_height,
                                  "above the target")
