@@ -41,19 +41,21 @@ test: setup
 	DRAKE_ALLOW_NETWORK=meshcat $(PY) -m pytest -q -ra
 
 # Every number and figure README.md quotes, from the JSON these write (about
-# an hour and a half on 2 cores). README's tables say which of these made them.
+# three hours on 2 cores, the 50-trial sweep one of them). README's tables say which of these made them.
 RUN := DRAKE_ALLOW_NETWORK=meshcat $(VENV)/bin/fusion-sim run
 results: setup
 	$(RUN) --out $(RESULTS)/default
 	$(RUN) --scenario_name Ideal --out $(RESULTS)/ideal
 	$(RUN) --scenario_name Push --out $(RESULTS)/push
 	$(RUN) --scenario_name Slip --out $(RESULTS)/slip
+	$(RUN) --scenario_name Regrip --out $(RESULTS)/regrip
 	DRAKE_ALLOW_NETWORK=meshcat $(PY) benchmarks/reality_gap.py --trials 1 --objects can --json $(RESULTS)/reality_gap.json --plot $(RESULTS)/reality_gap.png
-	DRAKE_ALLOW_NETWORK=meshcat $(VENV)/bin/fusion-sim sweep --objects can --trials 6 --out $(RESULTS)/sweep
+	DRAKE_ALLOW_NETWORK=meshcat $(VENV)/bin/fusion-sim sweep --objects can --trials 50 --out $(RESULTS)/sweep
 	DRAKE_ALLOW_NETWORK=meshcat $(VENV)/bin/fusion-sim sweep --trials 5 --out $(RESULTS)/sweep_objects
 	DRAKE_ALLOW_NETWORK=meshcat $(PY) benchmarks/rectifier.py --objects can --trials 200 --fusion-trials 25 --cases paper_sim,scanned_5_contacts,scanned_3_contacts,large_error --solvers paper,fast,fast_prior,scipy_lm --json $(RESULTS)/rectifier.json
 	DRAKE_ALLOW_NETWORK=meshcat $(PY) benchmarks/contact_localisation.py --json $(RESULTS)/contact_localisation.json
 	DRAKE_ALLOW_NETWORK=meshcat $(PY) benchmarks/vision.py --trials 16 --json $(RESULTS)/vision.json
+	DRAKE_ALLOW_NETWORK=meshcat $(PY) benchmarks/tracking_profile.py --scenario_name Push --json $(RESULTS)/tracking_profile.json --out $(RESULTS)/profile_push
 	$(PY) benchmarks/results_tables.py $(RESULTS)
 
 clean:

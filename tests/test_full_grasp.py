@@ -33,7 +33,7 @@ def test_realistic_default_places_the_can_and_touch_helps():
     kinematics, compliant tips): touch improves on vision over the hold, in
     W and in the palm frame, by more than half, and the can is placed
     upright near the target. Within 10 mm, not issue 9's 5 mm: seed 0 places
-    it 5.78 mm off (the arm's kinematic error in W), where vision alone
+    it 5.12 mm off (the arm's kinematic error in W), where vision alone
     places it 14-166 mm off."""
     summary = run_trial(load_scenario(scenario_name="Default"),
                         scenario_name="Default").summary
