@@ -99,19 +99,14 @@
 # with the modulus the robot believes its pads have (PAD_MODULUS_BELIEF of
 # contact_sensing/configs.py: the datasheet's Shore 30A at the soft end of
 # its +-5 point tolerance, 20 % below the simulated pads' 593 kPa).
-# The step is 2 ms, a resolution of the simulation (not of any sensor): the
-# slowest dynamics the grasp excites are the joints' PD loops against their
-# reflected rotor inertia (fingers: 10 N m/rad on 1e-3 kg m^2, a 63 ms
-# period; the arm's stiffest, 6000 on 0.5, 57 ms) and a tip on its pad
-# (about 6.5 kN/m at 5 N against ~1.6 kg reflected at the tip, ~0.1 s), all
-# over 25 steps a period; the can on the 1e7 Pa table rings at ~3 ms, which
-# neither 1 nor 2 ms resolves, so SAP treats it as near-rigid either way.
-# Measured on Default seed 0, 1 ms against 2 ms: fused error over the hold
-# 5.63 against 5.45 mm, placed 5.78 against 5.12 mm, at half the CPU time
-# (110 against 58 s).
+# The step is 1 ms. At 2 ms a trial costs half the CPU, but the touch chain
+# reads the contacts worse: on the can sweep's seeds 0-4 the fused error
+# over the hold grew on every seed, in W (median 4.24 -> 5.23 mm) and in the
+# palm (3.25 -> 3.95 mm), while vision's hardly moved; 1 ms below 2 ms is
+# kept (convergence below 1 ms is not measured).
 .compliant_tips: &compliant_tips
   plant_config:
-    time_step: 0.002
+    time_step: 0.001
     contact_model: hydroelastic_with_fallback
     discrete_contact_approximation: lagged
   directives: [*table, *table_weld, *board, *board_weld, *hand_arm_compliant, *hand_arm_weld, *can]

@@ -55,7 +55,7 @@ def test_default_is_the_papers_experiment():
     assert scenario.calibration_error.translation_m == pytest.approx(0.03)
     assert scenario.calibration_error.rotation_deg == pytest.approx(2.0)
     assert scenario.rectifier.enabled
-    assert scenario.plant_config.time_step == pytest.approx(2e-3)
+    assert scenario.plant_config.time_step == pytest.approx(1e-3)
     assert scenario.rates.tactile_hz == 100 and scenario.rates.camera_hz == 10
     assert not load_scenario(scenario_name="VisionOnly").rectifier.enabled
 
