@@ -78,11 +78,34 @@ def reality_gap_table(results: Path) -> None:
     print()
 
 
+def sweep_record(directory: Path) -> tuple[dict | None, str]:
+    """The sweep's ``sweep.json``; for a sweep stopped before its end (no
+    sweep.json yet), :func:`sweep_summary` of the seeds whose runs, fused
+    and vision only, are both in ``trials.jsonl``, and a note of how many
+    of the sweep's seeds that is."""
+    from fusion_systems.sweep import (CONFIG_FILE, SUMMARY_FILE, TRIALS_FILE,
+                                      read_trials, run_key, sweep_summary)
+
+    if (directory / SUMMARY_FILE).is_file():
+        return json.loads((directory / SUMMARY_FILE).read_text()), ""
+    if not (directory / TRIALS_FILE).is_file():
+        return None, ""
+    trials = read_trials(directory / TRIALS_FILE)
+    runs = {run_key(t) for t in trials}
+    done = {seed for seed, _ in runs if {(seed, True), (seed, False)} <= runs}
+    planned = json.loads((directory / CONFIG_FILE).read_text())["trials"]
+    record = sweep_summary(sorted(
+        (t for t in trials if int(t["seed"]) in done),
+        key=lambda t: (int(t["seed"]), not t["rectifier"]["enabled"])))
+    return record, f"unfinished: {len(done)} of its {planned} seeds"
+
+
 def sweep_table(results: Path) -> None:
-    path = results / "sweep" / "sweep.json"
-    if not path.is_file():
+    record, note = sweep_record(results / "sweep")
+    if record is None:
         return
-    record = json.loads(path.read_text())
+    if note:
+        print(f"The sweep ({note}):\n")
     hold = record["median_over_hold"]
 
     def success_rate(fused: bool) -> float:

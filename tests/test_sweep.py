@@ -135,6 +135,34 @@ def test_resume_runs_only_the_missing_runs(tmp_path, threads_client):
     assert summary["n_runs"] == 8
 
 
+def test_a_stopped_sweep_is_tabled_from_its_finished_seeds(tmp_path,
+                                                           threads_client):
+    """benchmarks/results_tables.py tables a sweep stopped before its end
+    from the seeds with both runs written, and says how many those are."""
+    from conftest import load_module
+    from fusion_systems.paths import PROJECT_ROOT
+
+    tables = load_module(PROJECT_ROOT / "benchmarks" / "results_tables.py",
+                         "results_tables")
+    written = []
+
+    def interrupt_after_three(record):
+        written.append(record)
+        if len(written) == 3:
+            raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        run_sweep(tmp_path, SweepConfig(trials=4), client=threads_client,
+                  trial_function=fake_trial, on_run=interrupt_after_three)
+    assert not (tmp_path / SUMMARY_FILE).exists()
+    keys = {run_key(r) for r in written}
+    done = {s for s, _ in keys if {(s, True), (s, False)} <= keys}
+    record, note = tables.sweep_record(tmp_path)
+    assert note == f"unfinished: {len(done)} of its 4 seeds"
+    assert record["n_trials"] == len(done)
+    assert {int(r["seed"]) for r in record["trials"]} == done
+
+
 def test_a_killed_worker_s_run_is_retried_and_counted_once(tmp_path):
     marker = tmp_path / "killed"
     out = tmp_path / "sweep"
