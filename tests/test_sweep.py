@@ -63,6 +63,16 @@ def threads_client():
         yield client
 
 
+def interrupt_after(count: int, written: list):
+    """An on_run callback that keeps each record in ``written`` and, as a
+    Ctrl-C landing in the client, interrupts after ``count`` runs."""
+    def on_run(record):
+        written.append(record)
+        if len(written) == count:
+            raise KeyboardInterrupt
+    return on_run
+
+
 def _keys(path):
     return sorted(run_key(t) for t in read_trials(path))
 
@@ -113,16 +123,10 @@ def test_a_torn_last_line_is_ignored_and_trimmed(tmp_path, threads_client):
 def test_resume_runs_only_the_missing_runs(tmp_path, threads_client):
     config = SweepConfig(trials=4)
     written = []
-
-    def interrupt_after_three(record):
-        """Ctrl-C lands in the client, here after three runs."""
-        written.append(record)
-        if len(written) == 3:
-            raise KeyboardInterrupt
-
     with pytest.raises(KeyboardInterrupt):
         run_sweep(tmp_path, config, client=threads_client,
-                  trial_function=fake_trial, on_run=interrupt_after_three)
+                  trial_function=fake_trial,
+                  on_run=interrupt_after(3, written))
     path = tmp_path / TRIALS_FILE
     before = read_trials(path)
     assert before == written
@@ -145,15 +149,10 @@ def test_a_stopped_sweep_is_tabled_from_its_finished_seeds(tmp_path,
     tables = load_module(PROJECT_ROOT / "benchmarks" / "results_tables.py",
                          "results_tables")
     written = []
-
-    def interrupt_after_three(record):
-        written.append(record)
-        if len(written) == 3:
-            raise KeyboardInterrupt
-
     with pytest.raises(KeyboardInterrupt):
         run_sweep(tmp_path, SweepConfig(trials=4), client=threads_client,
-                  trial_function=fake_trial, on_run=interrupt_after_three)
+                  trial_function=fake_trial,
+                  on_run=interrupt_after(3, written))
     assert not (tmp_path / SUMMARY_FILE).exists()
     keys = {run_key(r) for r in written}
     done = {s for s, _ in keys if {(s, True), (s, False)} <= keys}
