@@ -570,7 +570,7 @@ def AddFusionPipeline(builder: DiagramBuilder, hardware: Diagram,
                     hardware.GetInputPort("hand_arm.desired_state"))
     logger = _AddLogger(builder, hardware, handles, vision, localiser,
                         rectifier, controller, scenario)
-    tracking = (_AddTracking(builder, hardware, scenario, handles, vision,
+    tracking = (_AddTracking(builder, hardware, scenario, vision,
                              localiser, compensator, controller, kinematics,
                              model, X_WC_believed)
                 if scenario.tracking.enabled else None)
@@ -617,29 +617,24 @@ class TrackingHandles:
     disturbance: PushDisturbance | None = None
 
 
-def _AddTracker(builder, hardware, scenario, handles, vision, model,
+def _AddTracker(builder, hardware, scenario, vision, model, kinematics,
                 X_WC_believed, name):
     camera_config = scenario.cameras[scenario.vision.camera]
     config = scenario.tracking
-    # The robot's own pixels: the camera's label image restricted to the
-    # robot's bodies (what a robot rendering its own visual model would
-    # get, without its kinematic error, which the dilation covers).
-    plant = handles.plant
-    robot_labels = [int(plant.get_body(b).index())
-                    for b in plant.GetBodyIndices(handles.hand_arm)]
+    # The robot finds its own pixels from its visual model, its kinematic
+    # model at the encoders' angles and its believed camera pose.
     tracker = builder.AddNamedSystem(name, VisionTracker(
         model_points_O=model.points_O, model_normals_O=model.normals_O,
         intrinsics=CameraIntrinsics.from_config(camera_config),
         X_WC=X_WC_believed, period=1.0 / scenario.rates.camera_hz,
-        robot_labels=robot_labels,
-        mask_dilation_px=config.hand_mask_dilation_px,
+        kinematics=kinematics, self_filter=config.self_filter,
         config=config.tracker, depth_noise=scenario.sensor_noise.depth,
         seed=_seed(scenario, "tracker_depth")))
     builder.Connect(builder.GetSubsystemByName("camera_gate")
                     .get_depth_image_output_port(),
                     tracker.get_depth_image_input_port())
-    builder.Connect(hardware.GetOutputPort(f"{camera_config.name}.label_image"),
-                    tracker.get_label_image_input_port())
+    builder.Connect(hardware.GetOutputPort("hand_arm.measured_state"),
+                    tracker.get_measured_state_input_port())
     builder.Connect(vision.get_result_output_port(),
                     tracker.get_recognition_input_port())
     return tracker
@@ -680,14 +675,14 @@ def _AddFilter(builder, hardware, scenario, localiser, compensator,
     return fusion
 
 
-def _AddTracking(builder, hardware, scenario, handles, vision, localiser,
+def _AddTracking(builder, hardware, scenario, vision, localiser,
                  compensator, controller, kinematics, model, X_WC_believed):
     """The fusion filter and its tracker, the vision-only filter and its
     tracker beside them, and their logger."""
     chains = {}
     for name, use_contacts in (("tracking", True), ("vision_only", False)):
-        tracker = _AddTracker(builder, hardware, scenario, handles, vision,
-                              model, X_WC_believed, f"{name}_tracker")
+        tracker = _AddTracker(builder, hardware, scenario, vision, model,
+                              kinematics, X_WC_believed, f"{name}_tracker")
         chains[name] = tracker, _AddFilter(
             builder, hardware, scenario, localiser, compensator, controller,
             kinematics, model, X_WC_believed, tracker, f"{name}_filter",

@@ -10,6 +10,7 @@ import numpy as np
 from pydrake.common.eigen_geometry import AngleAxis
 from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.multibody.inverse_kinematics import InverseKinematics
+from pydrake.geometry import SceneGraph
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import FixedOffsetFrame, ModelInstanceIndex
 from pydrake.solvers import Solve
@@ -87,7 +88,9 @@ def ApplyKinematicErrors(plant: MultibodyPlant, context, model: ModelInstanceInd
 class HandArmKinematics:
     """The robot's own kinematic model of the hand-arm, for forward and
     inverse kinematics: a plant holding only the hand-arm, whose context may
-    carry kinematic-model errors (:func:`ApplyKinematicErrors`).
+    carry kinematic-model errors (:func:`ApplyKinematicErrors`), and its
+    geometry (``scene_graph``: the robot's visual model, for its
+    self-filter).
 
     Args:
         X_WBase: where the arm base is welded (as in the simulation).
@@ -97,6 +100,8 @@ class HandArmKinematics:
     def __init__(self, *, X_WBase: RigidTransform = RigidTransform(),
                  kinematic_error: KinematicErrorConfig | None = None):
         self.plant = MultibodyPlant(0.0)
+        self.scene_graph = SceneGraph()
+        self.plant.RegisterAsSourceForSceneGraph(self.scene_graph)
         self.model = hand.AddHandArm(self.plant, X_WBase=X_WBase)
         self.plant.Finalize()
         self.context = self.plant.CreateDefaultContext()

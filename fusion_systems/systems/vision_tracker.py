@@ -5,12 +5,11 @@ from __future__ import annotations
 
 import dataclasses
 
-import cv2
 import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.math import RigidTransform
 from pydrake.systems.framework import LeafSystem
-from pydrake.systems.sensors import ImageDepth32F, ImageLabel16I
+from pydrake.systems.sensors import ImageDepth32F
 
 from fusion_systems.tracking.tracker import (TrackerConfig, TrackingModel,
                                              fit_table_plane, prediction_window,
@@ -19,6 +18,8 @@ from fusion_systems.vision.camera import CameraIntrinsics
 from fusion_systems.vision.config import DepthNoiseConfig
 from fusion_systems.vision.depth_noise import add_depth_noise
 from fusion_systems.vision.recognition import RecognitionResult
+from fusion_systems.vision.self_filter import (RobotSurface, SelfFilterConfig,
+                                               robot_pixels)
 
 __all__ = ["VisionTracker", "VisionTrackerState"]
 
@@ -29,7 +30,9 @@ NOTHING_TO_TRACK = "nothing to track from yet"
 class VisionTrackerState:
     """The tracker's state: the last frame's outcome (``valid``,
     ``status``, ``stamp`` its time), the last tracked pose and its
-    registration covariance (held while lost), and the frames processed."""
+    registration covariance (held while lost), the frames processed, the
+    table's plane and the self-filter's registration of the robot (the
+    robot as seen = ``T_robot_C`` times the robot as believed, in C)."""
 
     valid: bool = False
     status: str = NOTHING_TO_TRACK
@@ -38,6 +41,7 @@ class VisionTrackerState:
     stamp: float = -1.0
     frames: int = 0
     table_plane_C: tuple | None = None
+    T_robot_C: np.ndarray | None = None
 
 
 class VisionTracker(LeafSystem):
@@ -50,7 +54,7 @@ class VisionTracker(LeafSystem):
         name: VisionTracker
         input_ports:
         - depth_image
-        - label_image (optional)
+        - measured_state (optional)
         - recognition
         - X_WO_prediction (optional)
         - prediction_valid (optional)
@@ -62,9 +66,10 @@ class VisionTracker(LeafSystem):
         - stamp
 
     ``depth_image`` (ImageDepth32F) is the camera's, noised here with the
-    scenario's depth noise; ``label_image`` (ImageLabel16I) gives the
-    robot's own pixels (the labels in ``robot_labels``), which are left out
-    after a dilation; the table's plane is found in the first frame with
+    scenario's depth noise; ``measured_state`` is the hand-arm's measured
+    [q; v], from which the robot's own pixels are found and left out
+    (``vision.self_filter``: its visual model placed by ``kinematics``,
+    registered on the depth); the table's plane is found in the first frame with
     depth and kept (the camera and the table stay put); ``recognition`` is
     the vision estimator's ``result``
     (a RecognitionResult: a new successful one re-initialises the track).
@@ -77,7 +82,8 @@ class VisionTracker(LeafSystem):
 
     def __init__(self, *, model_points_O, model_normals_O,
                  intrinsics: CameraIntrinsics, X_WC: RigidTransform,
-                 period: float, robot_labels=(), mask_dilation_px: int = 0,
+                 period: float, kinematics=None,
+                 self_filter: SelfFilterConfig | None = None,
                  config: TrackerConfig | None = None,
                  depth_noise: DepthNoiseConfig | None = None, seed: int = 0):
         super().__init__()
@@ -86,15 +92,22 @@ class VisionTracker(LeafSystem):
         self._model = TrackingModel.of(model_points_O, model_normals_O)
         self._intrinsics = intrinsics
         self._X_WC = X_WC
-        self._labels = np.asarray(sorted(robot_labels), np.int16)
-        self._dilation = int(mask_dilation_px)
+        self._kinematics = kinematics
+        self._self_filter = (SelfFilterConfig() if self_filter is None
+                             else self_filter)
+        if kinematics is not None:
+            self._robot = RobotSurface.of(
+                kinematics.plant, kinematics.scene_graph, kinematics.model,
+                spacing=self._self_filter.spacing, seed=seed)
+            self._robot_context = kinematics.CreateModelContext()
         self._config = TrackerConfig() if config is None else config
         self._noise = depth_noise
         self._seed = int(seed)
         self._depth_in = self.DeclareAbstractInputPort(
             "depth_image", AbstractValue.Make(ImageDepth32F()))
-        self._label_in = self.DeclareAbstractInputPort(
-            "label_image", AbstractValue.Make(ImageLabel16I()))
+        self._state_in = self.DeclareVectorInputPort(
+            "measured_state", 2 * (kinematics.plant.num_positions()
+                                   if kinematics is not None else 0))
         self._recognition_in = self.DeclareAbstractInputPort(
             "recognition", AbstractValue.Make(RecognitionResult(status="")))
         self._prediction_in = self.DeclareAbstractInputPort(
@@ -145,21 +158,30 @@ class VisionTracker(LeafSystem):
             return previous.X_WO, "from the last track"
         return None, ""
 
-    def _robot_pixels(self, context):
-        if not (len(self._labels) and self._label_in.HasValue(context)):
-            return None
-        label = self._label_in.Eval(context).data[:, :, 0]
-        mask = np.isin(label, self._labels).astype(np.uint8)
-        if self._dilation:
-            size = 2 * self._dilation + 1
-            mask = cv2.dilate(mask, np.ones((size, size), np.uint8))
-        return mask.astype(bool)
+    def _robot_pixels(self, context, depth, X_WO_start, plane, T_robot):
+        """The robot's pixels in the tracker's window and the self-filter's
+        registration, refined from ``T_robot``; (None, ``T_robot``) without
+        the kinematics or the measured state."""
+        if self._kinematics is None or not self._state_in.HasValue(context):
+            return None, T_robot
+        plant = self._kinematics.plant
+        q = self._state_in.Eval(context)[:plant.num_positions()]
+        plant.SetPositions(self._robot_context, q)
+        p_WR, n_WR = self._robot.in_world(plant, self._robot_context)
+        window = prediction_window(self._intrinsics, self._X_WC, self._model,
+                                   X_WO_start, self._config.margin)
+        mask, T, _ = robot_pixels(
+            depth, self._intrinsics, self._X_WC, p_WR, n_WR, window,
+            T_init=T_robot, table_plane_C=plane,
+            config=self._self_filter)
+        return mask, T
 
     def _update(self, context, state) -> None:
         previous = self.tracker_state(context)
         t = context.get_time()
         frames = previous.frames
         plane = previous.table_plane_C
+        T_robot = previous.T_robot_C
         X_WO_start, source = self._start(context, previous)
         image = self._depth_in.Eval(context)
         h, w = self._intrinsics.height, self._intrinsics.width
@@ -184,8 +206,10 @@ class VisionTracker(LeafSystem):
                 plane = fit_table_plane(z, self._intrinsics,
                                         threshold=self._config.plane_threshold,
                                         seed=self._seed)
+            exclude, T_robot = self._robot_pixels(context, z, X_WO_start,
+                                                  plane, T_robot)
             result = track_object(z, self._intrinsics, self._X_WC, self._model,
-                                  X_WO_start, exclude=self._robot_pixels(context),
+                                  X_WO_start, exclude=exclude,
                                   table_plane_C=plane, config=self._config)
             status = result.status + (f" ({source})" if result.valid else "")
         ok = result is not None and result.valid
@@ -194,13 +218,14 @@ class VisionTracker(LeafSystem):
                 valid=ok, status=status,
                 X_WO=result.X_WO if ok else previous.X_WO,
                 covariance=result.covariance if ok else previous.covariance,
-                stamp=t, frames=frames, table_plane_C=plane))
+                stamp=t, frames=frames, table_plane_C=plane,
+                T_robot_C=T_robot))
 
     def get_depth_image_input_port(self):
         return self._depth_in
 
-    def get_label_image_input_port(self):
-        return self._label_in
+    def get_measured_state_input_port(self):
+        return self._state_in
 
     def get_recognition_input_port(self):
         return self._recognition_in

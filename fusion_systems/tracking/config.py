@@ -10,6 +10,7 @@ import numpy as np
 from fusion_systems.grasping.phases import Phase
 from fusion_systems.tracking.slip import SlipConfig
 from fusion_systems.tracking.tracker import TrackerConfig
+from fusion_systems.vision.self_filter import SelfFilterConfig
 
 __all__ = ["DisturbanceConfig", "TrackingConfig"]
 
@@ -66,9 +67,9 @@ class TrackingConfig:
     # Slip detection and what it does to the filter.
     slip: SlipConfig = dataclasses.field(default_factory=SlipConfig)
 
-    # The robot's own pixels in the camera image, dilated by this many
-    # pixels (its kinematic error, ~5 mm at the palm, is ~4 px at 0.8 m).
-    hand_mask_dilation_px: int = 5
+    # How the tracker finds the robot's own pixels (vision.self_filter).
+    self_filter: SelfFilterConfig = dataclasses.field(
+        default_factory=SelfFilterConfig)
 
     def __post_init__(self):
         for name in ("motion_sigma_rad", "motion_sigma_m", "palm_sigma_m",
@@ -79,10 +80,6 @@ class TrackingConfig:
             if not (np.isfinite(value) and value > 0):
                 raise ValueError(f"tracking.{name} must be positive, got "
                                  f"{value!r}")
-        if not (isinstance(self.hand_mask_dilation_px, int)
-                and self.hand_mask_dilation_px >= 0):
-            raise ValueError("tracking.hand_mask_dilation_px must be an int "
-                             f">= 0, got {self.hand_mask_dilation_px!r}")
 
 
 @dataclasses.dataclass
