@@ -91,8 +91,8 @@ class RobotSurface:
     def of(cls, plant, scene_graph, model, *, spacing: float,
            seed: int = 0) -> "RobotSurface":
         """Samples the visual geometries of ``model``'s bodies in ``plant``
-        (registered with ``scene_graph``), one point per ``spacing``^2 of
-        surface, seeded."""
+        (registered with ``scene_graph``) at random, one point per
+        ``spacing``^2 of surface on average, seeded."""
         inspector = scene_graph.model_inspector()
         bodies, points, normals = [], [], []
         for index in plant.GetBodyIndices(model):
@@ -101,8 +101,8 @@ class RobotSurface:
             for geometry in plant.GetVisualGeometriesForBody(body):
                 mesh = _mesh_of(inspector.GetShape(geometry))
                 count = max(8, int(np.ceil(mesh.area / spacing ** 2)))
-                p_G, faces = trimesh.sample.sample_surface_even(
-                    mesh, count, seed=seed)
+                p_G, faces = trimesh.sample.sample_surface(mesh, count,
+                                                           seed=seed)
                 X_BG = inspector.GetPoseInFrame(geometry)
                 p.append(X_BG.multiply(p_G.T).T)
                 n.append((X_BG.rotation().matrix() @ mesh.face_normals[faces].T).T)
