@@ -41,7 +41,8 @@ test: setup
 	DRAKE_ALLOW_NETWORK=meshcat $(PY) -m pytest -q -ra
 
 # Every number and figure README.md quotes, from the JSON these write (about
-# three hours on 2 cores, the 50-trial sweep one of them). README's tables say which of these made them.
+# four hours on 2 cores: the 50-trial can sweep and the 25-trial sweep over
+# the objects an hour each). README's tables say which of these made them.
 RUN := DRAKE_ALLOW_NETWORK=meshcat $(VENV)/bin/fusion-sim run
 results: setup
 	$(RUN) --out $(RESULTS)/default
@@ -51,7 +52,7 @@ results: setup
 	$(RUN) --scenario_name Regrip --out $(RESULTS)/regrip
 	DRAKE_ALLOW_NETWORK=meshcat $(PY) benchmarks/reality_gap.py --trials 1 --objects can --json $(RESULTS)/reality_gap.json --plot $(RESULTS)/reality_gap.png
 	DRAKE_ALLOW_NETWORK=meshcat $(VENV)/bin/fusion-sim sweep --objects can --trials 50 --out $(RESULTS)/sweep
-	DRAKE_ALLOW_NETWORK=meshcat $(VENV)/bin/fusion-sim sweep --trials 5 --out $(RESULTS)/sweep_objects
+	DRAKE_ALLOW_NETWORK=meshcat $(VENV)/bin/fusion-sim sweep --trials 25 --out $(RESULTS)/sweep_objects
 	DRAKE_ALLOW_NETWORK=meshcat $(PY) benchmarks/rectifier.py --objects can --trials 200 --fusion-trials 25 --cases paper_sim,scanned_5_contacts,scanned_3_contacts,large_error --solvers paper,fast,fast_prior,scipy_lm --json $(RESULTS)/rectifier.json
 	DRAKE_ALLOW_NETWORK=meshcat $(PY) benchmarks/contact_localisation.py --json $(RESULTS)/contact_localisation.json
 	DRAKE_ALLOW_NETWORK=meshcat $(PY) benchmarks/vision.py --trials 16 --json $(RESULTS)/vision.json

@@ -5,9 +5,9 @@ with tracking on) with every system's event handler timed in CPU seconds
 (``time.process_time``: on a shared machine wall time mostly measures the
 other processes), exclusive of the timed handlers it calls, and prints and
 writes the shares: render (the
-colour and depth images the camera gate passes on, and the label image the
-tracker masks the hand with), vision (SIFT recognition and its depth
-noise), tracker (ICP, both trackers), rectifier, filter (both), the
+colour and depth images the camera gate passes on), vision (SIFT
+recognition and its depth noise), tracker (ICP and the robot self-filter,
+both trackers), rectifier, filter (both), the
 sensors (F/T and encoders), the touch chain and controller, logging, and
 the rest (the plant's steps and the framework), with the real-time factor
 (wall) and the CPU real-time factor (simulated seconds per CPU second, what

@@ -483,6 +483,14 @@ def _AddVisualization(builder, hardware, handles, localiser, rectifier,
         color_image=hardware.GetOutputPort(f"{camera_config.name}.rgb_image"))
 
 
+def MakeRobotKinematics(scenario: Scenario) -> HandArmKinematics:
+    """The robot's own kinematic model of the hand-arm in ``scenario``
+    (its kinematic errors drawn from the scenario's seed), as every
+    estimator and the controller of the station use it."""
+    return HandArmKinematics(kinematic_error=dataclasses.replace(
+        scenario.kinematic_error, seed=_seed(scenario, "kinematic_error")))
+
+
 def AddFusionPipeline(builder: DiagramBuilder, hardware: Diagram,
                       scenario: Scenario, *, calibration: CalibrationResult,
                       more_calibrations: dict | None = None,
@@ -529,8 +537,7 @@ def AddFusionPipeline(builder: DiagramBuilder, hardware: Diagram,
     # The oracle plans on the exact hull; every other model on its own.
     shape = (None if scenario.vision.model.source == "reference_views"
              else shape_of_points(model.name, model.points_O))
-    kinematics = HandArmKinematics(kinematic_error=dataclasses.replace(
-        scenario.kinematic_error, seed=_seed(scenario, "kinematic_error")))
+    kinematics = MakeRobotKinematics(scenario)
     controller = builder.AddNamedSystem("controller", GraspController(
         scenario.controller, shape=shape, kinematics=kinematics))
     vision = _AddVision(builder, hardware, scenario, controller, model,

@@ -12,7 +12,9 @@ from pydrake.math import RigidTransform, RollPitchYaw
 from fusion_systems.contact_sensing.configs import (JOINT_OFFSET_ERROR_STD,
                                                     LINK_POSITION_ERROR_STD,
                                                     KinematicErrorConfig)
+from conftest import load_module
 from fusion_systems.grasping import HandArmKinematics
+from fusion_systems.paths import PROJECT_ROOT
 from fusion_systems.vision.camera import CameraIntrinsics, look_at
 from fusion_systems.vision.self_filter import (RobotSurface, SelfFilterConfig,
                                                _mesh_of, robot_pixels)
@@ -127,3 +129,15 @@ def test_nothing_in_view_gives_no_mask_and_no_registration(scene):
 def test_bad_settings_are_refused(field, value):
     with pytest.raises(ValueError, match=f"self_filter.{field}"):
         SelfFilterConfig(**{field: value})
+
+
+def test_finds_the_hand_in_the_push_station():
+    """In the station's own camera, through its calibration error and
+    kinematic model: the robot's pixels near the can at the approach."""
+    benchmark = load_module(PROJECT_ROOT / "benchmarks" / "self_filter.py",
+                            "self_filter_benchmark")
+    result = benchmark.run("Push", times=[2.0, 3.0])
+    assert result["frames_with_robot"] == 2
+    assert result["found_share_min"]["registered"] > 0.95
+    assert result["others_taken_share_max"]["registered"] < 0.03
+    assert result["found_share_median"]["unregistered"] < 0.8
