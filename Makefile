@@ -56,6 +56,7 @@ results: setup
 	DRAKE_ALLOW_NETWORK=meshcat $(PY) benchmarks/rectifier.py --objects can --trials 200 --fusion-trials 25 --cases paper_sim,scanned_5_contacts,scanned_3_contacts,large_error --solvers paper,fast,fast_prior,scipy_lm --json $(RESULTS)/rectifier.json
 	DRAKE_ALLOW_NETWORK=meshcat $(PY) benchmarks/contact_localisation.py --json $(RESULTS)/contact_localisation.json
 	DRAKE_ALLOW_NETWORK=meshcat $(PY) benchmarks/vision.py --trials 16 --json $(RESULTS)/vision.json
+	DRAKE_ALLOW_NETWORK=meshcat $(PY) benchmarks/self_filter.py --scenario_name Push --json $(RESULTS)/self_filter.json
 	DRAKE_ALLOW_NETWORK=meshcat $(PY) benchmarks/tracking_profile.py --scenario_name Push --json $(RESULTS)/tracking_profile.json --out $(RESULTS)/profile_push
 	$(PY) benchmarks/results_tables.py $(RESULTS)
 
