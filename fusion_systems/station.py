@@ -515,7 +515,8 @@ def AddFusionPipeline(builder: DiagramBuilder, hardware: Diagram,
     With ``scenario.tracking.enabled`` the camera gate is open in every
     phase and the trackers, the fusion filters and their logger are added
     (``handles.tracking``; the rectifier still sees vision only in
-    ``vision.open_phases``); with ``scenario.disturbance.enabled`` the push
+    ``vision.open_phases``), and the fusion filter drives the controller
+    unless ``tracking.drives_controller`` is false; with ``scenario.disturbance.enabled`` the push
     drives the hardware's ``plant.applied_spatial_force``. Without either
     the pipeline is the one without tracking.
     """
@@ -549,8 +550,8 @@ def AddFusionPipeline(builder: DiagramBuilder, hardware: Diagram,
     vision_valid = vision.GetOutputPort("valid")
     if scenario.tracking.enabled:
         # The camera runs in every phase; the rectifier (the touch-only
-        # baseline, which drives the controller) still sees vision only in
-        # its open phases, as without tracking.
+        # baseline) still sees vision only in its open phases, as without
+        # tracking.
         gate = builder.AddNamedSystem("rectifier_vision_gate", PhaseGate(
             1, scenario.vision.open_phases))
         builder.Connect(vision_valid, gate.GetInputPort("input"))
@@ -561,12 +562,6 @@ def AddFusionPipeline(builder: DiagramBuilder, hardware: Diagram,
     if scenario.rectifier.vision_prior:
         builder.Connect(vision.get_covariance_output_port(),
                         rectifier.get_vision_covariance_input_port())
-    builder.Connect(rectifier.get_X_WO_output_port(),
-                    controller.get_X_WO_estimate_input_port())
-    builder.Connect(rectifier.get_valid_output_port(),
-                    controller.get_estimate_valid_input_port())
-    builder.Connect(rectifier.get_X_PO_output_port(),
-                    controller.get_X_PO_estimate_input_port())
     builder.Connect(compensator.get_wrenches_output_port(),
                     controller.get_wrenches_input_port())
     builder.Connect(controller.get_tare_output_port(),
@@ -581,6 +576,16 @@ def AddFusionPipeline(builder: DiagramBuilder, hardware: Diagram,
                              localiser, compensator, controller, kinematics,
                              model, X_WC_believed)
                 if scenario.tracking.enabled else None)
+    # The controller acts on the station's fused estimate: the filter's
+    # with tracking (unless told otherwise), else the rectifier's.
+    estimate = (tracking.filter if tracking is not None
+                and scenario.tracking.drives_controller else rectifier)
+    builder.Connect(estimate.get_X_WO_output_port(),
+                    controller.get_X_WO_estimate_input_port())
+    builder.Connect(estimate.get_valid_output_port(),
+                    controller.get_estimate_valid_input_port())
+    builder.Connect(estimate.get_X_PO_output_port(),
+                    controller.get_X_PO_estimate_input_port())
     if scenario.disturbance.enabled:
         _AddDisturbance(builder, hardware, scenario, handles, controller,
                         tracking)

@@ -96,3 +96,21 @@ def test_push_is_timed_from_the_start_of_its_phase():
         assert force.F_Bq_W.translational()[1] == (8.0 if on[-1] else 0.0)
     # The transport began at 0.2 s: the push is on from 0.5 s to 0.7 s.
     assert on == [False, True, True, False]
+
+
+def _estimate_source(diagram):
+    """The system whose X_WO the controller acts on."""
+    controller = diagram.GetSubsystemByName("controller")
+    port = controller.get_X_WO_estimate_input_port()
+    source, _ = diagram.connection_map()[(controller, port.get_index())]
+    return source.get_name()
+
+
+@pytest.mark.parametrize("text, source", [
+    ("{}", "rectifier"),
+    ("{tracking: {enabled: true}}", "tracking_filter"),
+    ("{tracking: {enabled: true, drives_controller: false}}", "rectifier")])
+def test_the_fused_estimate_drives_the_controller(text, source):
+    diagram, _ = MakeFusionStation(load_scenario(scenario_name="Ideal",
+                                                 scenario_text=text))
+    assert _estimate_source(diagram) == source

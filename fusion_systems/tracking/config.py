@@ -24,6 +24,11 @@ class TrackingConfig:
 
     enabled: bool = False
 
+    # The fusion filter's estimate drives the grasp controller (it plans
+    # the grasp, re-grasps and the placement on it); false: the rectifier
+    # (touch only) does, as without tracking.
+    drives_controller: bool = True
+
     # The filter's random walk of the object's pose in its frame (in the
     # palm while held), per square root of a second: a modelling choice
     # (a stable grasp holds the object still), widened while slipping.
