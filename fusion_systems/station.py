@@ -515,8 +515,8 @@ def AddFusionPipeline(builder: DiagramBuilder, hardware: Diagram,
     With ``scenario.tracking.enabled`` the camera gate is open in every
     phase and the trackers, the fusion filters and their logger are added
     (``handles.tracking``; the rectifier still sees vision only in
-    ``vision.open_phases``), and the fusion filter drives the controller
-    unless ``tracking.drives_controller`` is false; with ``scenario.disturbance.enabled`` the push
+    ``vision.open_phases``), and with ``tracking.drives_controller`` the
+    fusion filter drives the controller instead of the rectifier; with ``scenario.disturbance.enabled`` the push
     drives the hardware's ``plant.applied_spatial_force``. Without either
     the pipeline is the one without tracking.
     """
@@ -576,8 +576,8 @@ def AddFusionPipeline(builder: DiagramBuilder, hardware: Diagram,
                              localiser, compensator, controller, kinematics,
                              model, X_WC_believed)
                 if scenario.tracking.enabled else None)
-    # The controller acts on the station's fused estimate: the filter's
-    # with tracking (unless told otherwise), else the rectifier's.
+    # The controller acts on the rectifier's estimate, or on the fusion
+    # filter's when the scenario says so.
     estimate = (tracking.filter if tracking is not None
                 and scenario.tracking.drives_controller else rectifier)
     builder.Connect(estimate.get_X_WO_output_port(),

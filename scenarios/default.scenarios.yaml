@@ -342,8 +342,8 @@ YcbPottedMeatCan:
 
 # Tracking through manipulation (issue 11): Default with the camera on in
 # every phase, the ICP tracker between recognitions and the fusion filter
-# (fusion_systems/tracking). The filter's estimate drives the controller
-# (`tracking: {drives_controller: false}` hands it back to the rectifier).
+# (fusion_systems/tracking). The rectifier still drives the controller
+# (`tracking: {drives_controller: true}` hands it to the filter).
 .tracking_on: &tracking_on
   tracking:
     enabled: true

@@ -108,9 +108,9 @@ def _estimate_source(diagram):
 
 @pytest.mark.parametrize("text, source", [
     ("{}", "rectifier"),
-    ("{tracking: {enabled: true}}", "tracking_filter"),
-    ("{tracking: {enabled: true, drives_controller: false}}", "rectifier")])
-def test_the_fused_estimate_drives_the_controller(text, source):
+    ("{tracking: {enabled: true}}", "rectifier"),
+    ("{tracking: {enabled: true, drives_controller: true}}", "tracking_filter")])
+def test_the_chosen_estimate_drives_the_controller(text, source):
     diagram, _ = MakeFusionStation(load_scenario(scenario_name="Ideal",
                                                  scenario_text=text))
     assert _estimate_source(diagram) == source

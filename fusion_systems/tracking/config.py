@@ -24,10 +24,11 @@ class TrackingConfig:
 
     enabled: bool = False
 
-    # The fusion filter's estimate drives the grasp controller (it plans
-    # the grasp, re-grasps and the placement on it); false: the rectifier
-    # (touch only) does, as without tracking.
-    drives_controller: bool = True
+    # Whether the fusion filter's estimate drives the grasp controller (it
+    # then plans the grasp, re-grasps and the placement on it) instead of
+    # the rectifier (touch only), as without tracking. Off: on seed 0 the
+    # filter's estimate made Push and Slip drop the can (README).
+    drives_controller: bool = False
 
     # The filter's random walk of the object's pose in its frame (in the
     # palm while held), per square root of a second: a modelling choice
