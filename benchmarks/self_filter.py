@@ -25,8 +25,7 @@ from fusion_systems.station import MakeFusionStation, MakeRobotKinematics
 from fusion_systems.tracking.tracker import (TrackingModel, fit_table_plane,
                                              prediction_window)
 from fusion_systems.vision.camera import CameraIntrinsics
-from fusion_systems.vision.self_filter import (RobotSurface, SelfFilterConfig,
-                                               robot_pixels)
+from fusion_systems.vision.self_filter import RobotSurface, robot_pixels
 
 
 def _score(mask, truth, window):
@@ -89,11 +88,8 @@ def run(scenario_name: str, scenario_text: str = "", *, times=None) -> dict:
         mask, T, paired = robot_pixels(depth, intrinsics, X_WC, p_WR, n_WR,
                                        window, T_init=T, table_plane_C=plane,
                                        config=config)
-        unregistered, _, _ = robot_pixels(
-            depth, intrinsics, X_WC, p_WR, n_WR, window, T_init=np.eye(4),
-            config=SelfFilterConfig(padding=config.padding,
-                                    spacing=config.spacing,
-                                    min_points=10 ** 9))
+        unregistered, _, _ = robot_pixels(depth, intrinsics, X_WC, p_WR, n_WR,
+                                          window, register=False, config=config)
         frames.append({
             "time_s": float(t),
             "phase": str(diagram.GetOutputPort("controller.phase").Eval(context)),

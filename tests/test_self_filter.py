@@ -110,9 +110,9 @@ def test_without_the_registration_the_calibration_error_leaks_the_robot(scene):
     """Why it registers: the believed pose alone misses much of the robot."""
     depth, truth_mask, X_WC, p_WR, n_WR, window = scene
     mask, _, _ = robot_pixels(depth, INTRINSICS, X_WC, p_WR, n_WR, window,
-                              T_init=np.eye(4),
-                              config=SelfFilterConfig(min_points=10 ** 9))
-    assert _scores(mask, truth_mask, depth)[0] < 0.8
+                              register=False)
+    found, _ = _scores(mask, truth_mask, depth)
+    assert 0.0 < found < 0.8, found
 
 
 def test_nothing_in_view_gives_no_mask_and_no_registration(scene):

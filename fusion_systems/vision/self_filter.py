@@ -128,7 +128,7 @@ def robot_pixels(depth: np.ndarray, intrinsics: CameraIntrinsics,
                  X_WC: RigidTransform, p_WR: np.ndarray, n_WR: np.ndarray,
                  window: tuple[slice, slice], *, T_init: np.ndarray | None = None,
                  table_plane_C: tuple[np.ndarray, float] | None = None,
-                 config: SelfFilterConfig | None = None
+                 register: bool = True, config: SelfFilterConfig | None = None
                  ) -> tuple[np.ndarray, np.ndarray, int]:
     """The robot's pixels in ``window`` of ``depth``.
 
@@ -145,6 +145,8 @@ def robot_pixels(depth: np.ndarray, intrinsics: CameraIntrinsics,
             the identity).
         table_plane_C: (n, d), the table's plane in C (n towards the
             camera), whose points the registration leaves out; or None.
+        register: False masks at ``T_init`` (the identity when None)
+            without registering (to measure what the registration buys).
         config: the settings.
 
     Returns:
@@ -173,6 +175,10 @@ def robot_pixels(depth: np.ndarray, intrinsics: CameraIntrinsics,
     near = (np.all((p_CR > p_C.min(axis=0) - reach)
                    & (p_CR < p_C.max(axis=0) + reach), axis=1)
             & (np.einsum("ij,ij->i", n_CR, p_CR) < 0))
+    if not register:
+        T_mask = np.eye(4) if T_init is None else np.asarray(T_init, float)
+        return _mask_near(mask, p_C, v, u, window, p_CR[near], T_mask,
+                          config.padding), T_init, 0
     if near.sum() < config.min_points:
         return mask, T_init, 0
     p_CR, n_CR = p_CR[near], n_CR[near]
@@ -198,8 +204,18 @@ def robot_pixels(depth: np.ndarray, intrinsics: CameraIntrinsics,
     if paired < config.min_points:
         T = T_init
     T_mask = np.eye(4) if T is None else T
-    seen = p_CR @ T_mask[:3, :3].T + T_mask[:3, 3]
-    distance, _ = cKDTree(seen).query(p_C, distance_upper_bound=config.padding)
+    return (_mask_near(mask, p_C, v, u, window, p_CR, T_mask, config.padding),
+            T, paired)
+
+
+def _mask_near(mask, p_C, v, u, window, p_CR, T, padding):
+    """Marks in ``mask`` the window's pixels (v, u; their points p_C)
+    within ``padding`` of the robot's points p_CR moved by T."""
+    if not len(p_CR):
+        return mask
+    seen = p_CR @ T[:3, :3].T + T[:3, 3]
+    distance, _ = cKDTree(seen).query(p_C, distance_upper_bound=padding)
     robot = np.isfinite(distance)
+    rows, cols = window
     mask[v[robot] + rows.start, u[robot] + cols.start] = True
-    return mask, T, paired
+    return mask
