@@ -134,6 +134,33 @@ def sweep_table(results: Path) -> None:
           f"{_cell(hold['hold_in_palm_vision_add_s_mm'])} |\n")
 
 
+def per_object_table(results: Path) -> None:
+    """The sweep over the objects (``results/sweep_objects``): per object,
+    ``sweep.json``'s ``per_object``."""
+    record, note = sweep_record(results / "sweep_objects")
+    if record is None:
+        return
+    print(f"The sweep over the objects{f' ({note})' if note else ''}:\n")
+    print("| object | seeds | success fused | success vision only | "
+          "translation over the hold, fused / vision (mm) | "
+          "rotation over the hold, fused / vision (deg) | "
+          "fused rotation worse by > 1° |")
+    print("|---|---|---|---|---|---|---|")
+
+    def percent(value):
+        return "–" if value is None else f"{100 * value:.0f} %"
+
+    for name, P in sorted(record["per_object"].items()):
+        print(f"| {name} | {P['trials']} | {percent(P['success_rate_fused'])} | "
+              f"{percent(P['success_rate_vision_only'])} | "
+              f"{_cell(P['median_fused_translation_mm'], 1)} / "
+              f"{_cell(P['median_vision_translation_mm'], 1)} | "
+              f"{_cell(P['median_fused_rotation_deg'], 1)} / "
+              f"{_cell(P['median_vision_rotation_deg'], 1)} | "
+              f"{percent(P['rotation_worse_rate'])} |")
+    print()
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("results", type=Path)
@@ -143,6 +170,7 @@ def main(argv=None) -> int:
     trial_table(args.results)
     reality_gap_table(args.results)
     sweep_table(args.results)
+    per_object_table(args.results)
     return 0
 
 

@@ -316,3 +316,22 @@ def test_a_trial_s_scenario_grasps_its_object_at_its_heading():
     np.testing.assert_allclose(
         box.vision.model.X_WO_acquisition.rotation.value.deg, [0, 0, 110])
     assert trial_scenario(None, "Sweep", "", 0, True).object.name == "can"
+
+
+def test_the_per_object_table_has_a_row_per_object(tmp_path, threads_client,
+                                                   capsys):
+    """benchmarks/results_tables.py tables results/sweep_objects per object."""
+    from conftest import load_module
+    from fusion_systems.paths import PROJECT_ROOT
+
+    tables = load_module(PROJECT_ROOT / "benchmarks" / "results_tables.py",
+                         "results_tables")
+    run_sweep(tmp_path / "sweep_objects",
+              SweepConfig(trials=4, objects=["box", "can"]),
+              client=threads_client, trial_function=fake_trial)
+    tables.per_object_table(tmp_path)
+    rows = [line for line in capsys.readouterr().out.splitlines()
+            if line.startswith(("| box", "| can"))]
+    # Two seeds each; fake runs succeed fused and fail vision only.
+    assert rows == [f"| {name} | 2 | 100 % | 0 % | – / – | – / – | – |"
+                    for name in ("box", "can")]
