@@ -49,6 +49,19 @@ def test_a_pressed_pad_puts_the_contact_inside_the_undeformed_tip():
     np.testing.assert_allclose(pad.p_SC[0], p_SC_true, atol=2e-5)
 
 
+def test_a_force_beyond_what_the_pad_holds_is_refused_not_raised():
+    """Past pi E R^2 / 3 (56 N here) the pad model would press through the
+    whole pad: that contact is not valid and says why, the others stand."""
+    sphere = Sphere(R)
+    push = np.array([-200.0, 0.0, 0.0]), np.array([-5.0, 1.0, 0.0])
+    p_SC = np.array([R, 0.0, 0.0])
+    wrenches = np.array([np.concatenate([np.cross(p_SC, f), f]) for f in push])
+    estimates = localise_contacts_on_pad(wrenches, sphere, E)
+    assert list(estimates.valid) == [False, True]
+    assert "through the whole pad" in estimates.reason[0]
+    assert np.all(np.isfinite(estimates.p_SC)) and not estimates.n_S[0].any()
+
+
 def test_invalid_wrenches_stay_invalid_and_bad_input_is_named():
     sphere = Sphere(R)
     wrenches = np.array([[0, 0, 0, np.nan, 0, 0], [0, 0, 0, 0, 0, 0]], float)

@@ -34,6 +34,9 @@ _NEWTON_STEPS = 3
 # localised normal, by a fraction of a percent after the second pass.
 _PASSES = 2
 
+REASON_SATURATED = ("normal force beyond what the pad holds (it would press "
+                    "through the whole pad)")
+
 
 def _check_modulus(modulus) -> float:
     if not (np.isfinite(modulus) and modulus > 0):
@@ -96,12 +99,20 @@ def localise_contacts_on_pad(F_S, sphere: Sphere, modulus: float, *,
         # f is the force on the tip; the normal n points into the object.
         f_n = -np.einsum("ki,ki->k", wrenches[:, 3:], estimates.n_S)
         depth = pad_depth(np.where(estimates.valid, f_n, 0.0), sphere.radius, modulus)
-        rows = [localise_contacts(wrench[None], Sphere(sphere.radius - d, sphere.center),
+        rows = [_saturated(sphere) if d >= sphere.radius else
+                localise_contacts(wrench[None], Sphere(sphere.radius - d, sphere.center),
                                   friction_coefficient=friction_coefficient,
                                   min_force=min_force)
                 if d > 0 else None for wrench, d in zip(wrenches, depth.tolist())]
         estimates = _merged(estimates, rows)
     return estimates
+
+
+def _saturated(sphere: Sphere) -> ContactEstimates:
+    """The one-row estimate of a wrench the pad model cannot place (not
+    valid, as :class:`ContactEstimate` describes one)."""
+    return ContactEstimates(np.asarray([sphere.center], float), np.zeros((1, 3)),
+                            np.zeros(1), np.zeros(1, bool), (REASON_SATURATED,))
 
 
 def _merged(estimates: ContactEstimates, rows) -> ContactEstimates:
