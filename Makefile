@@ -42,7 +42,7 @@ test: setup
 
 # Every number and figure README.md quotes, from the JSON these write (about
 # four hours on 2 cores: the 50-trial can sweep and the 25-trial sweep over
-# the objects an hour each). README's tables say which of these made them.
+# the objects one to two hours each). README's tables say which of these made them.
 RUN := DRAKE_ALLOW_NETWORK=meshcat $(VENV)/bin/fusion-sim run
 results: setup
 	$(RUN) --out $(RESULTS)/default
