@@ -8,9 +8,9 @@ import dataclasses
 
 import numpy as np
 from pydrake.common.eigen_geometry import AngleAxis
+from pydrake.geometry import SceneGraph
 from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.multibody.inverse_kinematics import InverseKinematics
-from pydrake.geometry import SceneGraph
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import FixedOffsetFrame, ModelInstanceIndex
 from pydrake.solvers import Solve
