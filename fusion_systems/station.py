@@ -566,6 +566,8 @@ def AddFusionPipeline(builder: DiagramBuilder, hardware: Diagram,
                     controller.get_wrenches_input_port())
     builder.Connect(controller.get_tare_output_port(),
                     compensator.get_tare_input_port())
+    builder.Connect(controller.get_probing_output_port(),
+                    rectifier.get_probing_input_port())
     builder.Connect(hardware.GetOutputPort("hand_arm.measured_state"),
                     controller.get_plant_state_input_port())
     builder.Connect(controller.get_desired_state_output_port(),

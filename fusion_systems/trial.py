@@ -194,6 +194,11 @@ def _placement(handles, context, scenario) -> dict:
             "tilt_deg": tilt_deg(X_WO_final)}
 
 
+def _without_probe(record: dict | None) -> dict | None:
+    return None if record is None else {k: v for k, v in record.items()
+                                        if k != "probe"}
+
+
 def _summary(scenario: Scenario, scenario_name: str, diagram, context,
              handles, log: TrialLog, errors: dict, errors_in_palm: dict) -> dict:
     i = _placing_index(log)
@@ -212,6 +217,8 @@ def _summary(scenario: Scenario, scenario_name: str, diagram, context,
         return {k: round(float(v[i]), 3) for k, v in errors[name].items()}
 
     distances = log.distances[i] if i is not None else np.array([np.nan])
+    memory = handles.controller.memory(
+        handles.controller.GetMyContextFromRoot(context))
     translation_m, rotation_rad = scenario.sample_calibration_error()
     return {
         "scenario": scenario_name,
@@ -241,8 +248,11 @@ def _summary(scenario: Scenario, scenario_name: str, diagram, context,
         # The grasp last planned, chosen on the robot's model for what its
         # predicted contacts (with the table) constrain, and the directions
         # they leave free.
-        "grasp": handles.controller.memory(
-            handles.controller.GetMyContextFromRoot(context)).grasp_choice,
+        "grasp": _without_probe(memory.grasp_choice),
+        # Active touch: what the probe planned and felt (the last plan's
+        # when it did not probe); None without a probe finger.
+        "probe": memory.probe if memory.probed else (
+            (memory.grasp_choice or {}).get("probe")),
         "final_tilt_deg": round(placed["tilt_deg"], 2),
         "calibration": {
             "checkerboard_error_mm": round(

@@ -186,6 +186,14 @@ Defaults: {}
 Default:
   <<: [*paper_experiment, *vision_acquired, *ft_calibration, *compliant_tips, *tip_model, *kinematics, *support_plane]
 
+# Default with active touch (beyond the paper): the can's pinch leaves the
+# slide along the approach free, so the middle finger first probes the
+# can's near side and the rectifier takes that contact in.
+Probe:
+  <<: [*paper_experiment, *vision_acquired, *ft_calibration, *compliant_tips, *tip_model, *kinematics, *support_plane]
+  controller:
+    probe_finger: middle
+
 # The same trial with the rectifier off: the grasp and the placement use the
 # (held) vision estimate alone.
 VisionOnly:

@@ -296,3 +296,66 @@ def test_a_failed_close_replans_from_the_estimate_and_what_was_felt():
     assert expected < -0.01
     p_expected = X_WO_fused.translation() + expected * X_WP.rotation().col(1)
     np.testing.assert_allclose(reopen.X_WO.translation(), p_expected, atol=2e-3)
+
+
+PROBE = dict(FAST, probe_finger="middle", probe_duration=0.3, probe_hold=0.05)
+
+
+def test_a_probe_touches_before_the_approach_and_reports_what_it_felt():
+    # The can's pinch leaves the slide along the approach free: the middle
+    # finger curls, the palm advances until it touches (fed here once the
+    # palm has come 0.1 s of the way), holds, and the finger opens before
+    # the approach; a retry does not probe again.
+    controller = GraspController(GraspControllerConfig(max_retries=1, **PROBE))
+    probing = []
+
+    def on_tick(phase, context):
+        memory = controller.memory(context)
+        touch = (memory.probe_stage in ("advance", "hold")
+                 and context.get_time() - memory.probe_since > 0.1
+                 or memory.probe_stage == "hold")
+        controller.get_wrenches_input_port().FixValue(
+            context, _wrenches(["middle"] if touch else []))
+        probing.append((phase, memory.probe_stage,
+                        controller.get_probing_output_port().Eval(context)[0]))
+
+    phases, status, context = _run(controller, X_WO=RigidTransform([0.5, 0, 0]),
+                                   until=2.0, on_tick=on_tick)
+    assert phases[:5] == ["observe", "pregrasp", "probe", "approach", "close"], phases
+    assert phases.count("probe") == 1 and "reopen" in phases
+    probe = controller.memory(context).probe
+    assert probe["planned"] and probe["touched"] and probe["finger"] == "middle"
+    # It touched part-way: after 0.1 s of a 0.3 s cubic advance.
+    assert 0.0 < probe["advance_mm"] < 0.5 * controller.config.pregrasp_distance * 1e3
+    # The grasp saw the slide along the approach at under 1 % of one
+    # contact; with the probe over 10 times better.
+    grasp = controller.memory(context).grasp_choice
+    assert grasp["weakest_information"] < 0.01
+    assert probe["weakest_information_after"] > 10 * grasp["weakest_information"]
+    # The tip touched nearer than predicted: the approach was planned from
+    # the estimate moved towards the palm by that much.
+    moved = probe["advance_mm"] - probe["predicted_advance_mm"]
+    assert probe["estimate_moved_mm"] == pytest.approx(moved, abs=0.01) and moved < -5
+    X_WO = controller.memory(context).X_WO
+    np.testing.assert_allclose(X_WO.translation(), [0.5 + 1e-3 * moved, 0, 0],
+                               atol=1e-4)
+    assert {s for _, s, p in probing if p == 1.0} == {"curl", "advance", "hold"}
+    assert all(p == 0.0 for phase, _, p in probing if phase != "probe")
+
+
+def test_a_probe_that_finds_nothing_goes_on_to_the_approach():
+    controller = GraspController(GraspControllerConfig(max_retries=0, **PROBE))
+    phases, status, context = _run(controller, X_WO=RigidTransform([0.5, 0, 0]),
+                                   until=1.5)
+    assert phases[:5] == ["observe", "pregrasp", "probe", "approach", "close"], phases
+    probe = controller.memory(context).probe
+    assert probe["planned"] and not probe["touched"]
+    assert probe["advance_mm"] == pytest.approx(
+        1e3 * controller.config.pregrasp_distance, abs=1.0)
+
+
+def test_probe_settings_are_checked():
+    with pytest.raises(ValueError, match="probe_finger"):
+        GraspControllerConfig(probe_finger="thumb")
+    with pytest.raises(ValueError, match="probe_closure"):
+        GraspControllerConfig(probe_finger="index", probe_closure=0.0)

@@ -11,7 +11,7 @@ from pydrake.systems.analysis import Simulator
 
 from fusion_systems.hand import TIP_RADIUS
 from fusion_systems.metrics import transform_error
-from fusion_systems.objects import CAN_RADIUS, object_surface_points
+from fusion_systems.objects import CAN_HEIGHT, CAN_RADIUS, object_surface_points
 from fusion_systems.systems.pose_rectifier import PoseRectifier
 
 N_FINGERS = 4
@@ -384,3 +384,84 @@ def test_tracking_fits_keep_the_grasps_first_fit_where_touch_is_blind():
     assert estimate.X_PO_first.IsExactlyEqualTo(first)
     axial_slide = (first.inverse() @ estimate.X_PO).translation()[2]
     assert abs(axial_slide) < 0.2e-3
+
+
+def _side(angle, height):
+    """A contact on the can's side in O and its normal out of the
+    fingertip into the can."""
+    return ([CAN_RADIUS * np.cos(angle), CAN_RADIUS * np.sin(angle), height],
+            [-np.cos(angle), -np.sin(angle), 0.0])
+
+
+def _feel(system, context, touching, *, probing=0.0):
+    """Fingers touch the true can at ``touching`` = {finger: (p_O, n_O)};
+    the others are far clear."""
+    p = np.zeros((N_FINGERS, 3))
+    n = np.zeros((N_FINGERS, 3))
+    valid = np.zeros(N_FINGERS)
+    for finger, (p_O, n_O) in touching.items():
+        p[finger] = X_PO_TRUE.multiply(np.asarray(p_O, float))
+        n[finger] = X_PO_TRUE.rotation().multiply(np.asarray(n_O, float))
+        valid[finger] = 1.0
+    p_PT = np.where(valid[:, None] > 0, p - TIP_RADIUS * n,
+                    X_PO_TRUE.translation() + [0.0, 0.0, 0.3])
+    p[valid == 0] = p_PT[valid == 0]
+    for name, value in {
+            "X_WO_vision": X_WP @ X_PO_VISION, "vision_valid": [1.0],
+            "p_PC": p.ravel(), "n_PC": n.ravel(), "valid": valid,
+            "fingertip_p_PT": p_PT.ravel(), "X_WP": X_WP,
+            "probing": [probing]}.items():
+        system.GetInputPort(name).FixValue(context, value)
+    _step(system, context)
+
+
+# Side contacts at three heights and angles: they leave the slide along
+# the can's axis (O's z) free, and the turn about it. Vision is 3 mm off
+# along z.
+GRASP = {0: _side(np.pi, 0.05), 1: _side(0.3, 0.03), 2: _side(-0.4, 0.08)}
+# The probe touches the can's top.
+TOP = {3: ([0.01, 0.0, CAN_HEIGHT], [0.0, 0.0, -1.0])}
+
+
+def _grasp_after(system, context, before):
+    for touching, probing in before:
+        _feel(system, context, touching, probing=probing)
+    _feel(system, context, GRASP)
+    X_PO = system.GetOutputPort("X_PO").Eval(context)
+    # The error along the can's axis, the direction the grasp leaves free.
+    return ((X_PO_TRUE.inverse() @ X_PO).translation()[2],
+            system.GetOutputPort("status").Eval(context))
+
+
+def test_a_probe_contact_enters_the_grasps_fit_and_fixes_what_it_leaves_free(model):
+    # The probe's contact, felt while probing and kept once the finger let
+    # go, enters the grasp's fit and its tracking fits (in P).
+    probe = [(TOP, 1.0)] * 3 + [({}, 0.0)] * 2
+    without = _make(model)
+    error_without, status = _grasp_after(without, without.CreateDefaultContext(),
+                                         [({}, 0.0)] * 5)
+    assert "probe" not in status and abs(error_without) > 2e-3, error_without
+    system = _make(model)
+    context = system.CreateDefaultContext()
+    error, status = _grasp_after(system, context, probe)
+    assert "and 1 probe contact(s)" in status, status
+    assert abs(error) < 0.5e-3, error
+    assert system.estimate(context).probe.p_P is not None
+    # A tracking refit (a contact moved) keeps the probe's contact.
+    _feel(system, context, {**GRASP, 1: _side(0.35, 0.03)})
+    status = system.GetOutputPort("status").Eval(context)
+    assert "tracking" in status and "and 1 probe contact(s)" in status, status
+    # The grasp's end drops it.
+    _feel(system, context, {})
+    assert system.estimate(context).probe is None
+
+
+def test_a_failed_close_after_the_probe_drops_its_contacts(model):
+    # One finger touched and let go again without a grasp (it may have
+    # pushed the object): the probe's contact no longer holds.
+    probe = ([(TOP, 1.0)] * 2 + [({}, 0.0)]
+             + [({0: _side(np.pi, 0.05)}, 0.0)] * 2 + [({}, 0.0)])
+    system = _make(model)
+    context = system.CreateDefaultContext()
+    error, status = _grasp_after(system, context, probe)
+    assert "probe" not in status and abs(error) > 2e-3, (status, error)

@@ -5,7 +5,7 @@ per phase (no Systems).
 control tick; the ``GraspController`` system only reads its ports into a
 :class:`GraspInputs`, calls it, and writes the result. Phases::
 
-    observe -> pregrasp -> approach -> close (-> reopen -> approach ...)
+    observe -> pregrasp (-> probe) -> approach -> close (-> reopen -> approach ...)
     -> squeeze (-> reopen: re-grasp from touch) -> lift (-> regrip)
     -> transport -> place -> release -> retreat -> done; failed on any error.
 """
@@ -20,8 +20,9 @@ from pydrake.trajectories import PiecewisePolynomial
 from fusion_systems import hand
 from fusion_systems.grasping.kinematics import HandArmKinematics, palm_axes_for
 from fusion_systems.grasping.poses import ObjectShape, place_target
-from fusion_systems.grasping.selection import (candidate_grasps, felt_shift,
-                                               score_grasp)
+from fusion_systems.grasping.selection import (PROBE_GAIN, candidate_grasps,
+                                               felt_shift, predict_probe,
+                                               probe_information, score_grasp)
 
 
 class Phase(enum.StrEnum):
@@ -29,6 +30,7 @@ class Phase(enum.StrEnum):
 
     OBSERVE = "observe"
     PREGRASP = "pregrasp"
+    PROBE = "probe"
     APPROACH = "approach"
     CLOSE = "close"
     REOPEN = "reopen"
@@ -130,6 +132,18 @@ class GraspControllerConfig:
     regrip_opening: float = 0.15
     regrip_duration: float = 0.3
     regrip_settle: float = 0.4
+    # Active touch (beyond the paper): when the planned grasp's predicted
+    # contacts leave a direction free that a probe of the object's near side
+    # would constrain, this finger (empty: never probe) curls to
+    # probe_closure at the pre-grasp (closure 1.0 puts a finger's tip on
+    # the palm's centre line, its sphere the finger's foremost point), the
+    # palm advances towards the grasp over probe_duration until the tip
+    # touches, holds probe_hold while the rectifier takes the contact in,
+    # and the finger opens before the approach goes on.
+    probe_finger: str = ""
+    probe_closure: float = 1.0
+    probe_duration: float = 3.0
+    probe_hold: float = 0.3
     # Integral action (1/s) on the arm joints against gravity sag.
     arm_integral_gain: float = 3.0
     # Cap of the integral action (rad).
@@ -158,6 +172,14 @@ class GraspControllerConfig:
                 "GraspControllerConfig.regrip_fingers must name distinct "
                 f"fingers among {fingers} (the thumb holds), got "
                 f"{self.regrip_fingers!r}")
+        if self.probe_finger and self.probe_finger not in fingers:
+            raise ValueError(
+                "GraspControllerConfig.probe_finger must be empty (no "
+                f"probe) or one of {fingers}, got {self.probe_finger!r}")
+        if self.probe_finger and not 0.0 < self.probe_closure <= _MAX_CLOSURE:
+            raise ValueError(
+                "GraspControllerConfig.probe_closure must be in (0, "
+                f"{_MAX_CLOSURE}], got {self.probe_closure}")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -220,6 +242,13 @@ class GraspMemory:
     regrip: int = 0
     regrip_stage: str = "open"
     regrip_since: float = 0.0
+    # Active touch: the probe's stage ("curl", "advance", "hold",
+    # "release"), when that began, whether this trial has probed, and what
+    # the probe planned and felt (the JSON record summary.json reports).
+    probe_stage: str = ""
+    probe_since: float = 0.0
+    probed: bool = False
+    probe: dict | None = None
 
 
 @dataclasses.dataclass(frozen=True)
@@ -270,9 +299,17 @@ class GraspSequencer:
         self._tip_bodies = [info.tip_body for info in hand.fingertip_infos()]
         self._tip_radius = hand.TIP_RADIUS
         self._closures, self._p_PT = self._fingertip_sweeps()
+        self._probe_finger = (hand.FINGER_NAMES.index(config.probe_finger)
+                              if config.probe_finger else None)
+        if self._probe_finger is not None:
+            self._p_PT_probe = np.array([
+                np.interp(config.probe_closure, self._closures,
+                          self._p_PT[:, self._probe_finger, j])
+                for j in range(3)])
         self._steps = {
             Phase.OBSERVE: self._observe, Phase.PREGRASP: self._plan_approach,
-            Phase.REOPEN: self._plan_approach, Phase.APPROACH: self._approach,
+            Phase.REOPEN: self._plan_approach, Phase.PROBE: self._probe,
+            Phase.APPROACH: self._approach,
             Phase.CLOSE: self._close, Phase.SQUEEZE: self._squeeze,
             Phase.LIFT: self._lift, Phase.REGRIP: self._regrip,
             Phase.TRANSPORT: self._transport,
@@ -346,19 +383,116 @@ class GraspSequencer:
 
     def _plan_approach(self, m, k: _Tick):
         """pregrasp and reopen: once the arm (and the opening hand) is done,
-        plan the approach from the estimate (or the latched one)."""
+        plan the approach from the estimate (or the latched one); the first
+        time, probe first when the plan says a probe would tell more."""
         if not k.arm_done or (m.phase == Phase.REOPEN and np.any(m.closure > 0)):
             return m
         X_WO = None if m.latched else k.inputs.X_WO
         X_WO = m.X_WO if X_WO is None else X_WO
         grasp, choice, (q_grasp,) = self._plan_grasp(
             X_WO, m.shift_W, self._full_q(k.q_arm_now, m.closure), ("grasp",))
+        probe = choice.get("probe")
+        if not m.probed and probe is not None and probe["planned"]:
+            rate = np.zeros(_N)
+            rate[self._probe_finger] = 1.0 / self.config.close_duration
+            return self._go(
+                m, k.inputs.t, Phase.PROBE,
+                f"probing: the {self.config.probe_finger} curls",
+                X_WO=X_WO, X_WP_plan=self._kin.palm_pose(q_grasp),
+                grasp_choice=choice, closure_rate=rate, probe_stage="curl",
+                probe_since=k.inputs.t, probe=dict(probe))
         traj = self._arm_traj(k.inputs.t, [k.q_arm_now, q_grasp[:_N_ARM]],
                               [self.config.approach_duration])
         return self._go(m, k.inputs.t, Phase.APPROACH, "approaching the grasp",
                         arm_traj=traj, X_WO=X_WO,
                         X_WP_plan=self._kin.palm_pose(q_grasp),
                         closure_rate=np.zeros(_N), grasp_choice=choice)
+
+    def _probe(self, m, k: _Tick):
+        """Active touch: curl the probe finger, advance the palm towards the
+        grasp until its tip touches, hold, back off to the pre-grasp (the
+        curled tip moves forward as the finger opens), open it; then plan
+        the approach from the estimate moved along the approach to where
+        the tip touched."""
+        cfg = self.config
+        f, t = self._probe_finger, k.inputs.t
+        rate = np.zeros(_N)
+        stage, touching = m.probe_stage, bool(k.touching[f])
+        if stage == "curl" and not touching:
+            if m.closure[f] < cfg.probe_closure - 1e-9:
+                rate[f] = min(1.0 / cfg.close_duration,
+                              (cfg.probe_closure - m.closure[f]) / cfg.period)
+                return dataclasses.replace(m, closure_rate=rate)
+            q_grasp = self._checked_ik(self._full_q(k.q_arm_now, m.closure),
+                                       m.X_WP_plan, "probe")
+            traj = self._arm_traj(t, [k.q_arm_now, q_grasp[:_N_ARM]],
+                                  [cfg.probe_duration])
+            return dataclasses.replace(
+                m, closure_rate=rate, arm_traj=traj, probe_stage="advance",
+                probe_since=t, status=f"probing: the palm advances until the "
+                f"{cfg.probe_finger} touches")
+        if stage in ("curl", "advance") and (touching or k.arm_done):
+            return self._probe_felt(m, k, touching)
+        if stage == "advance" or (stage == "hold"
+                                  and t - m.probe_since < cfg.probe_hold):
+            return m
+        if stage == "hold":
+            X_WP_plan = m.X_WP_plan
+            X_WP_back = RigidTransform(
+                X_WP_plan.rotation(), X_WP_plan.translation()
+                - cfg.pregrasp_distance * X_WP_plan.rotation().col(0))
+            q_back = self._checked_ik(self._full_q(k.q_arm_now, m.closure),
+                                      X_WP_back, "probe's back-off")
+            traj = self._arm_traj(t, [k.q_arm_now, q_back[:_N_ARM]],
+                                  [cfg.release_duration])
+            return dataclasses.replace(m, probe_stage="retract", arm_traj=traj,
+                                       probe_since=t,
+                                       status="probing: backing off")
+        if stage == "retract" and not k.arm_done:
+            return m
+        if m.closure[f] > 0:
+            rate[f] = -1.0 / cfg.release_duration
+            return dataclasses.replace(m, closure_rate=rate,
+                                       probe_stage="release")
+        return self._plan_approach(
+            dataclasses.replace(m, probed=True, probe_stage="",
+                                closure_rate=rate), k)
+
+    def _probe_felt(self, m, k: _Tick, touching: bool):
+        """The probe's tip touched (or its advance ended): hold the palm
+        where the encoders put it, and move the estimate along the approach
+        by how much nearer the tip touched than the plan predicted."""
+        cfg = self.config
+        X_WP = self._kin.palm_pose(k.inputs.q)
+        x_P = m.X_WP_plan.rotation().col(0)
+        remaining = float((m.X_WP_plan.translation() - X_WP.translation()) @ x_P)
+        advance = cfg.pregrasp_distance - remaining
+        felt = {"touched": touching, "advance_mm": round(1e3 * advance, 2)}
+        X_WO = m.X_WO
+        predicted = m.probe["predicted_advance_mm"]
+        if touching and predicted is not None:
+            nearer = 1e-3 * predicted - advance
+            X_WO = RigidTransform(X_WO.rotation(),
+                                  X_WO.translation() - nearer * x_P)
+            felt["estimate_moved_mm"] = round(-1e3 * nearer, 2)
+        q_meas = k.inputs.q[:_N_ARM]
+        hold = self._arm_traj(k.inputs.t, [q_meas, q_meas], [1e-3])
+        if not touching:
+            hold = m.arm_traj
+        return dataclasses.replace(
+            m, closure_rate=np.zeros(_N), arm_traj=hold, X_WO=X_WO,
+            latched=m.latched or touching,
+            probe_stage="hold" if touching else "retract",
+            probe_since=k.inputs.t, probe={**m.probe, **felt},
+            status=(f"probing: the {cfg.probe_finger} touches" if touching
+                    else "probing: the advance found nothing"))
+
+    def probing(self, m: GraspMemory) -> bool:
+        """Whether the probe finger is out to touch (its contacts are the
+        probe's): curling, advancing or holding (not backing off, when the
+        contact slides off the tip)."""
+        return m.phase == Phase.PROBE and m.probe_stage in ("curl", "advance",
+                                                             "hold")
 
     def _approach(self, m, k: _Tick):
         if not k.arm_done:
@@ -574,6 +708,7 @@ class GraspSequencer:
             score = score_grasp(self._shape, X_PO, self._closures, self._p_PT,
                                 self._tip_radius, thumb=_THUMB)
             record = {**params, "free_directions": list(score.free_directions),
+                      **self._probe_plan(X_PO, score),
                       "predicted_contacts": [
                           f for f, ok in zip(hand.FINGER_NAMES,
                                              score.contacts.found) if ok],
@@ -582,6 +717,27 @@ class GraspSequencer:
             scored.append((record, grasp, score))
         scored.sort(key=lambda c: (not c[2].feasible, len(c[2].free_directions)))
         return scored
+
+    def _probe_plan(self, X_PO, score) -> dict:
+        """The probe of the grasp whose palm frame P holds the object at
+        ``X_PO``: {"probe": {...}}, or {} without a probe finger. It is
+        planned when the tip is predicted to touch and the contact to leave
+        fewer directions free or the weakest PROBE_GAIN times better seen."""
+        if self._probe_finger is None:
+            return {}
+        probe = predict_probe(self._shape, X_PO, self._p_PT_probe,
+                              self._tip_radius, self.config.pregrasp_distance)
+        after, weakest = probe_information(score, probe, self._shape)
+        found = bool(probe.found[0])
+        return {"probe": {
+            "finger": self.config.probe_finger,
+            "planned": found and (
+                len(after) < len(score.free_directions)
+                or weakest >= PROBE_GAIN * score.weakest),
+            "predicted_advance_mm": (round(1e3 * float(probe.closure[0]), 2)
+                                     if found else None),
+            "free_directions_after": list(after),
+            "weakest_information_after": round(weakest, 6)}}
 
     def _plan_grasp(self, X_WO, shift_W, q_seed, poses):
         """The best reachable candidate grasp (:meth:`choose`) of the object

@@ -41,6 +41,11 @@ SUPPORT_WEIGHT = 1.0
 # A free twist is named after one axis of O when it lies within this angle
 # of it (deg).
 AXIS_NAME_DEG = 20.0
+# A probe is worth its time where it frees a direction the grasp leaves
+# free, or raises the information along the grasp's weakest constrained
+# direction this many times (a faceted hull's pinch of a cylinder sees its
+# slide along the approach at under 1 % of one contact's information).
+PROBE_GAIN = 10.0
 # Candidate grasps: the pinch line moved along the approach (m; + deeper
 # into the object, wrapping the fingers behind its centre) and the pinch
 # height as fractions of the object's height. A pinch line nearer the palm
@@ -191,6 +196,37 @@ def score_grasp(shape: ObjectShape, X_PO: RigidTransform, closures, p_PT,
         free_directions=tuple(name_twist(t, radius) for t in free),
         weakest=float(constrained.min()) if len(constrained) else 0.0,
         feasible=bool(found[thumb] and found.sum() >= 2))
+
+
+def predict_probe(shape: ObjectShape, X_PO: RigidTransform,
+                  p_PT_probe: np.ndarray, tip_radius: float,
+                  travel: float, steps: int = 141) -> PredictedContacts:
+    """Where a probing fingertip first meets the hull (active touch).
+
+    The palm starts ``travel`` (m) back along -x_P from the grasp pose P
+    (the object at ``X_PO`` in it) and advances along +x_P to it, one
+    finger curled so that its tip centre is at ``p_PT_probe`` in P. The
+    result's ``closure`` is the advance (m) at first touch."""
+    advance = np.linspace(0.0, travel, steps)
+    p_PT = (np.asarray(p_PT_probe, float)[None, None, :]
+            + (advance - travel)[:, None, None] * np.array([1.0, 0.0, 0.0]))
+    return predict_contacts(shape, X_PO, advance, p_PT, tip_radius)
+
+
+def probe_information(score: GraspScore, probe: PredictedContacts,
+                      shape: ObjectShape) -> tuple[tuple[str, ...], float]:
+    """What a grasp's predicted contacts together with a probe's (both with
+    the table's support) leave free, and their weakest constrained
+    information (as in :class:`GraspScore`)."""
+    contacts = score.contacts
+    p_O = np.vstack([contacts.p_O[contacts.found], probe.p_O[probe.found]])
+    m_O = np.vstack([contacts.m_O[contacts.found], probe.m_O[probe.found]])
+    radius = shape_radius(shape)
+    eigenvalues, vectors = eigh(grasp_information(p_O, m_O, radius))
+    free = free_from_eigen(eigenvalues, vectors, radius, FREE_THRESHOLD)
+    constrained = eigenvalues[eigenvalues > FREE_THRESHOLD * eigenvalues[-1]]
+    return (tuple(name_twist(t, radius) for t in free),
+            float(constrained.min()) if len(constrained) else 0.0)
 
 
 def candidate_grasps(X_WO: RigidTransform, shape: ObjectShape, *, p_WBase,

@@ -43,6 +43,7 @@ class GraspController(LeafSystem):
         - status
         - done
         - tare
+        - probing
 
     ``X_WO_estimate`` is an abstract RigidTransform; when ``estimate_valid``
     (1) is connected it gates it. ``X_PO_estimate`` (or, unconnected, the
@@ -52,7 +53,9 @@ class GraspController(LeafSystem):
     ([q_d; v_d] in hand.ALL_JOINTS order, for the plant's desired-state
     input), ``phase`` (a :class:`Phase`), ``status``, ``done`` (1 when
     done or failed) and ``tare`` (1 while the fingertip sensors should be
-    re-zeroed: the hand open and still in free space) come from state.
+    re-zeroed: the hand open and still in free space) and ``probing`` (1
+    while the probe finger is out to touch: its contacts are the probe's,
+    for the rectifier) come from state.
     """
 
     def __init__(self, config: GraspControllerConfig | None = None, *,
@@ -115,6 +118,12 @@ class GraspController(LeafSystem):
             lambda c, out: out.SetAtIndex(0, float(self.memory(c).phase == TARE)),
             prerequisites_of_calc=memory_ticket)
 
+        self._probing_port = self.DeclareVectorOutputPort(
+            "probing", 1,
+            lambda c, out: out.SetAtIndex(
+                0, float(self._sequencer.probing(self.memory(c)))),
+            prerequisites_of_calc=memory_ticket)
+
     @property
     def config(self) -> GraspControllerConfig:
         return self._sequencer.config
@@ -171,3 +180,6 @@ class GraspController(LeafSystem):
 
     def get_tare_output_port(self):
         return self._tare_port
+
+    def get_probing_output_port(self):
+        return self._probing_port

@@ -23,7 +23,8 @@ __all__ = ["FilterMemory", "PoseTrackingFilter"]
 MIN_CONTACTS = 2
 # The object stands on the table until it is lifted and once it is set
 # down.
-ON_TABLE = frozenset({Phase.OBSERVE, Phase.PREGRASP, Phase.APPROACH,
+ON_TABLE = frozenset({Phase.OBSERVE, Phase.PREGRASP, Phase.PROBE,
+                      Phase.APPROACH,
                       Phase.CLOSE, Phase.REOPEN, Phase.SQUEEZE, Phase.RELEASE,
                       Phase.RETREAT, Phase.DONE})
 # Variance of what a support measurement leaves free (rad^2, m^2).

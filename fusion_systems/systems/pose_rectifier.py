@@ -29,6 +29,43 @@ NO_ESTIMATE = "no valid vision estimate yet"
 
 
 @dataclasses.dataclass(frozen=True)
+class ProbeContacts:
+    """What an active-touch probe felt before the grasp, kept for the fits
+    of the grasp that follows it.
+
+    Attributes:
+        p_W, n_W: (k, 3) the probe's contacts and their normals in W (the
+            object stands still on the table between the probe and the
+            grasp).
+        p_P, n_P: the same in the palm frame P of the grasp's first fit
+            (None before it), where a stable grasp keeps them.
+        stage: "clearing" until the probe finger has let go, "waiting" for
+            the grasp's first touch, "touched" once it came. Touch lost
+            again before a grasp (a failed close, which may have pushed the
+            object), or the grasp's end, drops the probe's contacts.
+    """
+
+    p_W: np.ndarray
+    n_W: np.ndarray
+    p_P: np.ndarray | None = None
+    n_P: np.ndarray | None = None
+    stage: str = "clearing"
+
+    def after(self, count: int, grasped_before: bool):
+        """These contacts one update later, with ``count`` fingers in
+        contact now (None: dropped)."""
+        if grasped_before and count < MIN_CONTACTS:
+            return None  # the grasp ended
+        if self.stage == "clearing" and count == 0:
+            return dataclasses.replace(self, stage="waiting")
+        if self.stage == "waiting" and count > 0:
+            return dataclasses.replace(self, stage="touched")
+        if self.stage == "touched" and count == 0 and not grasped_before:
+            return None
+        return self
+
+
+@dataclasses.dataclass(frozen=True)
 class RectifierEstimate:
     """The rectifier's state: everything its outputs report.
 
@@ -69,6 +106,8 @@ class RectifierEstimate:
             grasp: a stable grasp keeps the object still in P.
         vision_covariance: the last valid vision estimate's covariance
             (None without one).
+        probe: the contacts of an active-touch probe, kept for the fits of
+            the grasp after it (None without one).
     """
 
     X_PO: RigidTransform
@@ -89,6 +128,7 @@ class RectifierEstimate:
     prior_covariance: np.ndarray | None = None
     X_PO_first: RigidTransform | None = None
     vision_covariance: np.ndarray | None = None
+    probe: ProbeContacts | None = None
 
 
 def _checked_model(model_points_O, model_normals_O):
@@ -120,6 +160,7 @@ class PoseRectifier(LeafSystem):
         - valid
         - fingertip_p_PT
         - X_WP
+        - probing (optional)
         output_ports:
         - X_PO
         - X_WO
@@ -138,7 +179,10 @@ class PoseRectifier(LeafSystem):
     normals in P), ``valid`` (n, 1.0 where a finger is in contact) and
     ``fingertip_p_PT`` (3n, the tip sphere centres in P) from the contact
     localiser; ``X_WP`` (abstract RigidTransform), the palm pose in W by the
-    robot's kinematic model (the localiser's).
+    robot's kinematic model (the localiser's). ``probing`` (1), from the
+    grasp controller, is 1 while an active-touch probe is out: the contacts
+    then felt are kept in W and enter every fit of the grasp that follows
+    as extra contacts (in the palm frame of its first fit from then on).
 
     Outputs, all from state: ``X_PO`` and ``X_WO`` (abstract RigidTransform),
     ``distances`` (n, metres, NaN without contact), ``status`` (abstract
@@ -226,6 +270,7 @@ class PoseRectifier(LeafSystem):
         self._p_PT_port = self.DeclareVectorInputPort("fingertip_p_PT", 3 * n)
         self._X_WP_port = self.DeclareAbstractInputPort(
             "X_WP", AbstractValue.Make(RigidTransform()))
+        self._probing_port = self.DeclareVectorInputPort("probing", 1)
 
         initial = RectifierEstimate(
             X_PO=RigidTransform(), X_WO=RigidTransform(),
@@ -311,6 +356,9 @@ class PoseRectifier(LeafSystem):
     def get_X_WP_input_port(self):
         return self._X_WP_port
 
+    def get_probing_input_port(self):
+        return self._probing_port
+
     def get_X_PO_output_port(self):
         return self._X_PO_port
 
@@ -370,14 +418,25 @@ class PoseRectifier(LeafSystem):
                     self._vision_covariance_port.Eval(context), float)
                 if np.all(np.isfinite(covariance)):
                     vision_covariance = covariance
+        X_WP = self._X_WP_port.Eval(context)
+        p_PC = self._p_PC_port.Eval(context).reshape(self._n, 3)
+        n_PC = self._n_PC_port.Eval(context).reshape(self._n, 3)
+        mask = self._valid_port.Eval(context) > 0.5
+        probe = previous.probe
+        if (self._probing_port.HasValue(context)
+                and self._probing_port.Eval(context)[0] > 0.5):
+            if mask.any():  # the latest reading, the probe pressing most
+                probe = ProbeContacts(
+                    p_W=X_WP.multiply(p_PC[mask].T).T,
+                    n_W=(X_WP.rotation().matrix() @ n_PC[mask].T).T)
+        elif probe is not None:
+            probe = probe.after(int(mask.sum()), previous.grasped)
         return _Inputs(
             vision_now=vision_now, X_WO_vision=X_WO_vision,
-            vision_covariance=vision_covariance,
-            X_WP=self._X_WP_port.Eval(context),
-            p_PC=self._p_PC_port.Eval(context).reshape(self._n, 3),
-            n_PC=self._n_PC_port.Eval(context).reshape(self._n, 3),
-            mask=self._valid_port.Eval(context) > 0.5,
-            p_PT=self._p_PT_port.Eval(context).reshape(self._n, 3))
+            vision_covariance=vision_covariance, X_WP=X_WP, p_PC=p_PC,
+            n_PC=n_PC, mask=mask,
+            p_PT=self._p_PT_port.Eval(context).reshape(self._n, 3),
+            probe=probe)
 
     def _carried_vision(self, previous: RectifierEstimate, u: "_Inputs"):
         """What vision alone would believe, in P: latched while the grasp
@@ -398,6 +457,7 @@ class PoseRectifier(LeafSystem):
 
         def store(X_PO, status, **kwargs):
             kwargs.setdefault("covariance", u.vision_covariance)
+            kwargs.setdefault("probe", u.probe)
             state.get_mutable_abstract_state(self._state_index).set_value(
                 RectifierEstimate(
                     X_PO=X_PO, X_WO=u.X_WP @ X_PO,
@@ -472,11 +532,12 @@ class PoseRectifier(LeafSystem):
         # A tracking fit starts from the last one, its prior centred on the
         # grasp's first fit: re-centred on each fit instead, the directions
         # the contacts leave free (a can's axial slide and turn) drift.
+        probe, p_PC, n_PC = self._with_probe(u, tracking)
         start = time.perf_counter()
         try:
             fit = rectify_pose(
-                self._points_O, u.p_PC[u.mask], X_PO_start,
-                method=self._method, n_PC=u.n_PC[u.mask],
+                self._points_O, p_PC, X_PO_start,
+                method=self._method, n_PC=n_PC,
                 normals_O=self._normals_O, options=self._options,
                 obstacles_P=u.p_PT[~u.mask], prior_covariance=prior,
                 X_PO_prior=X_PO_first if tracking else None)
@@ -498,13 +559,34 @@ class PoseRectifier(LeafSystem):
                 prior = support_conditioned(prior, X_WO.rotation().matrix(),
                                             *self._support_sigma)
         solve_time = time.perf_counter() - start
+        probed = (f" and {len(p_PC) - u.count} probe contact(s)"
+                  if len(p_PC) > u.count else "")
         store(X_PO,
-              f"fused {u.count} contacts ({start_name}, {fit.iterations} "
-              "iterations)",
+              f"fused {u.count} contacts{probed} ({start_name}, "
+              f"{fit.iterations} iterations)", probe=probe,
               solve_time=solve_time, fused=True, grasped=True, fit=fit,
               p_PC_fit=np.where(u.mask[:, None], u.p_PC, np.nan),
               new_solves=1, covariance=fit.covariance, prior_covariance=prior,
               X_PO_first=X_PO_first if tracking else X_PO)
+
+
+    @staticmethod
+    def _with_probe(u, tracking: bool):
+        """The probe's contacts (latched in P at the grasp's first fit) and
+        the fit's contacts and normals in P with them."""
+        probe = u.probe
+        p_PC, n_PC = u.p_PC[u.mask], u.n_PC[u.mask]
+        if probe is None or probe.stage == "clearing":
+            return probe, p_PC, n_PC
+        if not tracking:
+            X_PW = u.X_WP.inverse()
+            probe = dataclasses.replace(
+                probe, p_P=X_PW.multiply(probe.p_W.T).T,
+                n_P=(X_PW.rotation().matrix() @ probe.n_W.T).T)
+        if probe.p_P is None:
+            return probe, p_PC, n_PC
+        return (probe, np.vstack([p_PC, probe.p_P]),
+                np.vstack([n_PC, probe.n_P]))
 
 
 @dataclasses.dataclass(frozen=True)
@@ -519,6 +601,7 @@ class _Inputs:
     n_PC: np.ndarray
     mask: np.ndarray
     p_PT: np.ndarray
+    probe: ProbeContacts | None = None
 
     @property
     def count(self) -> int:
