@@ -133,13 +133,15 @@ class GraspControllerConfig:
     regrip_duration: float = 0.3
     regrip_settle: float = 0.4
     # Active touch (beyond the paper): when the planned grasp's predicted
-    # contacts leave a direction free that a probe of the object's near side
-    # would constrain, this finger (empty: never probe) curls to
-    # probe_closure at the pre-grasp (closure 1.0 puts a finger's tip on
-    # the palm's centre line, its sphere the finger's foremost point), the
-    # palm advances towards the grasp over probe_duration until the tip
-    # touches, holds probe_hold while the rectifier takes the contact in,
-    # and the finger opens before the approach goes on.
+    # contacts leave a direction free or weakly seen that a probe of the
+    # object's near side would constrain (selection.PROBE_GAIN), this finger
+    # (empty: never probe) curls to probe_closure at the pre-grasp (closure
+    # 1.0 puts a finger's tip on the palm's centre line, its sphere the
+    # finger's foremost point), the palm advances towards the grasp over
+    # probe_duration until the tip touches, holds probe_hold while the
+    # rectifier takes the contact in, backs off to the pre-grasp and the
+    # finger opens; the approach is then planned from the estimate moved to
+    # where the tip touched.
     probe_finger: str = ""
     probe_closure: float = 1.0
     probe_duration: float = 3.0
@@ -243,7 +245,7 @@ class GraspMemory:
     regrip_stage: str = "open"
     regrip_since: float = 0.0
     # Active touch: the probe's stage ("curl", "advance", "hold",
-    # "release"), when that began, whether this trial has probed, and what
+    # "retract", "release"), when that began, whether this trial has probed, and what
     # the probe planned and felt (the JSON record summary.json reports).
     probe_stage: str = ""
     probe_since: float = 0.0
@@ -476,9 +478,8 @@ class GraspSequencer:
                                   X_WO.translation() - nearer * x_P)
             felt["estimate_moved_mm"] = round(-1e3 * nearer, 2)
         q_meas = k.inputs.q[:_N_ARM]
-        hold = self._arm_traj(k.inputs.t, [q_meas, q_meas], [1e-3])
-        if not touching:
-            hold = m.arm_traj
+        hold = (self._arm_traj(k.inputs.t, [q_meas, q_meas], [1e-3])
+                if touching else m.arm_traj)
         return dataclasses.replace(
             m, closure_rate=np.zeros(_N), arm_traj=hold, X_WO=X_WO,
             latched=m.latched or touching,

@@ -58,10 +58,9 @@ from fusion_systems.vision.config import FpfhOptions, RecognitionOptions
 from fusion_systems.vision.geometry import (icp_point_to_plane, ransac_rigid,
                                             voxel_downsample)
 from fusion_systems.vision.recognition import (STATUS_OK, RecognitionResult,
-                                               _check_models, _success,
-                                               _surface_tree, _validate,
-                                               depth_consistency, recognise,
-                                               table_free_mask)
+                                               _prepared, _success,
+                                               _surface_tree,
+                                               depth_consistency, recognise)
 from fusion_systems.vision.uncertainty import (registration_covariance,
                                                surface_information)
 
@@ -169,17 +168,13 @@ def recognise_geometric(rgb: np.ndarray, depth: np.ndarray,
     ``icp_fitness`` the winner's ICP, ``depth_fitness`` its
     ``depth_consistency``.
     """
-    options = RecognitionOptions() if options is None else dataclasses.replace(options)
+    options, rgb, depth, mask, times = _prepared(rgb, depth, intrinsics,
+                                                 models, options)
     fpfh = options.fpfh
-    rgb, depth = _validate(rgb, depth, intrinsics)
-    _check_models(models)
-    times = {}
     start = time.perf_counter()
-    mask = table_free_mask(depth, intrinsics, plane_threshold=options.plane_threshold,
-                           above_plane=options.above_plane, seed=options.seed)
     points_C = voxel_downsample(depth_to_points(depth, intrinsics, mask), fpfh.voxel_m)
     groups = clusters(points_C, fpfh)
-    times["roi"] = time.perf_counter() - start
+    times["roi"] += time.perf_counter() - start
     if not groups:
         return RecognitionResult(status="no object cluster", times_s=times,
                                  n_features=len(points_C))

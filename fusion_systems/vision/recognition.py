@@ -396,6 +396,19 @@ def _check_models(models) -> None:
         raise ValueError(f"models must have distinct names, got {names}")
 
 
+def _prepared(rgb, depth, intrinsics, models, options):
+    """What every recogniser starts from: the options (defaults if None),
+    the checked images and models, and the table-free mask with its time
+    (``{"roi": s}``)."""
+    options = RecognitionOptions() if options is None else dataclasses.replace(options)
+    rgb, depth = _validate(rgb, depth, intrinsics)
+    _check_models(models)
+    start = time.perf_counter()
+    mask = table_free_mask(depth, intrinsics, plane_threshold=options.plane_threshold,
+                           above_plane=options.above_plane, seed=options.seed)
+    return options, rgb, depth, mask, {"roi": time.perf_counter() - start}
+
+
 def _best_model(models, pairs, matches, p_CK, options):
     """RANSAC on each model's matches; returns (model, T, inliers, p_O, p_C)
     of the model with the most inliers (None if none had enough matches)
@@ -436,14 +449,8 @@ def recognise(rgb: np.ndarray, depth: np.ndarray, intrinsics: CameraIntrinsics,
     Raises:
         ValueError: malformed images, or an empty or repeated model list.
     """
-    options = RecognitionOptions() if options is None else dataclasses.replace(options)
-    rgb, depth = _validate(rgb, depth, intrinsics)
-    _check_models(models)
-    times = {}
-    start = time.perf_counter()
-    mask = table_free_mask(depth, intrinsics, plane_threshold=options.plane_threshold,
-                           above_plane=options.above_plane, seed=options.seed)
-    times["roi"] = time.perf_counter() - start
+    options, rgb, depth, mask, times = _prepared(rgb, depth, intrinsics,
+                                                 models, options)
     if not mask.any():
         return RecognitionResult(status="no depth", times_s=times)
 
