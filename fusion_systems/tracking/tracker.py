@@ -22,7 +22,8 @@ import numpy as np
 from pydrake.math import RigidTransform
 from scipy.spatial import cKDTree
 
-from fusion_systems.vision.camera import CameraIntrinsics, depth_to_points
+from fusion_systems.vision.camera import (CameraIntrinsics, depth_to_points,
+                                         window_points)
 from fusion_systems.vision.geometry import (fit_plane, icp_point_to_plane,
                                             voxel_downsample)
 from fusion_systems.vision.recognition import depth_consistency
@@ -158,15 +159,9 @@ def _scene_points(depth, intrinsics, X_WC, X_WO_predicted, T_CO, model,
     pixels and the table, in C."""
     rows, cols = prediction_window(intrinsics, X_WC, model, X_WO_predicted,
                                    config.margin)
-    z = depth[rows, cols]
-    keep = np.isfinite(z) & (z > 0)
-    if exclude is not None:
-        keep &= ~np.asarray(exclude, bool)[rows, cols]
-    v, u = np.nonzero(keep)
-    z = z[v, u]
-    p_C = np.column_stack([(u + cols.start - intrinsics.cx) / intrinsics.fx * z,
-                           (v + rows.start - intrinsics.cy) / intrinsics.fy * z,
-                           z])
+    p_C, _, _ = window_points(depth, intrinsics, (rows, cols),
+                              None if exclude is None
+                              else ~np.asarray(exclude, bool))
     centre_C = T_CO[:3, :3] @ model.centre_O + T_CO[:3, 3]
     p_C = p_C[np.linalg.norm(p_C - centre_C, axis=1)
               < model.radius + config.margin]

@@ -179,6 +179,25 @@ def backproject(depth: np.ndarray, intrinsics: CameraIntrinsics,
     return np.column_stack([x, y, z])
 
 
+def window_points(depth: np.ndarray, intrinsics: CameraIntrinsics,
+                  window: tuple[slice, slice], keep: np.ndarray | None = None
+                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The pixels of ``window`` (rows, cols) with valid depth (and ``keep``,
+    an (H, W) bool, true) as points in C: ``(p_C, v, u)``, (N, 3) and their
+    rows and columns within the window."""
+    rows, cols = window
+    z = np.asarray(depth, float)[rows, cols]
+    valid = np.isfinite(z) & (z > 0)
+    if keep is not None:
+        valid &= np.asarray(keep, bool)[rows, cols]
+    v, u = np.nonzero(valid)
+    z = z[v, u]
+    p_C = np.column_stack([(u + cols.start - intrinsics.cx) / intrinsics.fx * z,
+                           (v + rows.start - intrinsics.cy) / intrinsics.fy * z,
+                           z])
+    return p_C, v, u
+
+
 def depth_to_points(depth: np.ndarray, intrinsics: CameraIntrinsics,
                     mask: np.ndarray | None = None) -> np.ndarray:
     """All pixels with valid depth (inside ``mask``) as points in C, (N, 3)."""

@@ -19,7 +19,7 @@ from pydrake.geometry import Box, Capsule, Cylinder, Sphere
 from pydrake.math import RigidTransform
 from scipy.spatial import cKDTree
 
-from fusion_systems.vision.camera import CameraIntrinsics
+from fusion_systems.vision.camera import CameraIntrinsics, window_points
 from fusion_systems.vision.geometry import icp_point_to_plane, voxel_downsample
 
 __all__ = ["RobotSurface", "SelfFilterConfig", "robot_pixels"]
@@ -157,15 +157,9 @@ def robot_pixels(depth: np.ndarray, intrinsics: CameraIntrinsics,
     """
     config = SelfFilterConfig() if config is None else config
     mask = np.zeros(depth.shape, bool)
-    rows, cols = window
-    z = np.asarray(depth, float)[rows, cols]
-    v, u = np.nonzero(np.isfinite(z) & (z > 0))
+    p_C, v, u = window_points(depth, intrinsics, window)
     if not len(v):
         return mask, T_init, 0
-    z = z[v, u]
-    p_C = np.column_stack([(u + cols.start - intrinsics.cx) / intrinsics.fx * z,
-                           (v + rows.start - intrinsics.cy) / intrinsics.fy * z,
-                           z])
     X_CW = X_WC.inverse()
     p_CR = X_CW.multiply(np.asarray(p_WR, float).T).T
     n_CR = (X_CW.rotation().matrix() @ np.asarray(n_WR, float).T).T
