@@ -186,11 +186,13 @@ Defaults: {}
 Default:
   <<: [*paper_experiment, *vision_acquired, *ft_calibration, *compliant_tips, *tip_model, *kinematics, *support_plane]
 
-# Default with active touch (beyond the paper): the can's pinch leaves the
-# slide along the approach free, so the middle finger first probes the
-# can's near side and the rectifier takes that contact in.
+# Default with active touch (beyond the paper): the can's pinch hardly
+# sees the slide along the approach, so the middle finger first probes the
+# can's near side, the approach is planned from where it touched, and the
+# rectifier takes that contact in. The probe takes about 4 s more.
 Probe:
   <<: [*paper_experiment, *vision_acquired, *ft_calibration, *compliant_tips, *tip_model, *kinematics, *support_plane]
+  simulation_duration: 25.0
   controller:
     probe_finger: middle
 

@@ -135,7 +135,8 @@ class GraspControllerConfig:
     # Active touch (beyond the paper): when the planned grasp's predicted
     # contacts leave a direction free or weakly seen that a probe of the
     # object's near side would constrain (selection.PROBE_GAIN), this finger
-    # (empty: never probe) curls to probe_closure at the pre-grasp (closure
+    # (empty: never probe) curls to probe_closure at the pre-grasp, in free
+    # space as fast as the hand opens (release_duration per sweep; closure
     # 1.0 puts a finger's tip on the palm's centre line, its sphere the
     # finger's foremost point), the palm advances towards the grasp over
     # probe_duration until the tip touches, holds probe_hold while the
@@ -396,7 +397,7 @@ class GraspSequencer:
         probe = choice.get("probe")
         if not m.probed and probe is not None and probe["planned"]:
             rate = np.zeros(_N)
-            rate[self._probe_finger] = 1.0 / self.config.close_duration
+            rate[self._probe_finger] = 1.0 / self.config.release_duration
             return self._go(
                 m, k.inputs.t, Phase.PROBE,
                 f"probing: the {self.config.probe_finger} curls",
@@ -422,7 +423,7 @@ class GraspSequencer:
         stage, touching = m.probe_stage, bool(k.touching[f])
         if stage == "curl" and not touching:
             if m.closure[f] < cfg.probe_closure - 1e-9:
-                rate[f] = min(1.0 / cfg.close_duration,
+                rate[f] = min(1.0 / cfg.release_duration,
                               (cfg.probe_closure - m.closure[f]) / cfg.period)
                 return dataclasses.replace(m, closure_rate=rate)
             q_grasp = self._checked_ik(self._full_q(k.q_arm_now, m.closure),
