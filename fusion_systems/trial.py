@@ -199,6 +199,18 @@ def _without_probe(record: dict | None) -> dict | None:
                                         if k != "probe"}
 
 
+def _probe_record(memory, log: TrialLog) -> dict | None:
+    """The probe's record, with how far the object truly moved while the
+    probe was out (scoring: the simulator's truth)."""
+    if memory.probe is None:
+        return (memory.grasp_choice or {}).get("probe")
+    probing = np.array([p == Phase.PROBE for p in log.phase], dtype=bool)
+    p_W = log.X_WO_true[probing, :3]
+    moved = (np.linalg.norm(p_W - p_W[0], axis=1).max() if len(p_W)
+             else float("nan"))
+    return {**memory.probe, "object_moved_mm": round(1e3 * float(moved), 3)}
+
+
 def _summary(scenario: Scenario, scenario_name: str, diagram, context,
              handles, log: TrialLog, errors: dict, errors_in_palm: dict) -> dict:
     i = _placing_index(log)
@@ -251,8 +263,7 @@ def _summary(scenario: Scenario, scenario_name: str, diagram, context,
         "grasp": _without_probe(memory.grasp_choice),
         # Active touch: what the probe planned and felt (the last plan's
         # when it did not probe); None without a probe finger.
-        "probe": memory.probe if memory.probed else (
-            (memory.grasp_choice or {}).get("probe")),
+        "probe": _probe_record(memory, log),
         "final_tilt_deg": round(placed["tilt_deg"], 2),
         "calibration": {
             "checkerboard_error_mm": round(

@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from fusion_systems import hand
+from fusion_systems.metrics import poses_from_rows
 from fusion_systems.scenario import load_scenario
 from fusion_systems.trial import run_trial
 
@@ -74,3 +75,24 @@ def test_regrip_changes_the_contacts_while_the_can_is_held():
     fused = summary["tracking"]["fused"]
     vision = summary["tracking"]["vision_only"]
     assert fused["median_translation_mm"] < vision["median_translation_mm"]
+
+
+@pytest.mark.slow
+def test_the_probe_corrects_the_estimate_along_the_approach_without_pushing():
+    """Probe (active touch), up to the approach: the middle finger touches
+    the can's near side without moving it, and the estimate the approach is
+    planned from moves along the approach to where it touched, most of the
+    way to the truth from vision's (about 16 mm off along it)."""
+    result = run_trial(load_scenario(scenario_name="Probe"),
+                       scenario_name="Probe", duration=6.5)
+    probe, log = result.summary["probe"], result.log
+    assert probe["planned"] and probe["touched"], probe
+    assert probe["object_moved_mm"] < 0.5, probe
+    probing = np.flatnonzero([p == "probe" for p in log.phase])
+    last = probing[-1]
+    # The approach: the palm's +x, by the robot's own kinematics.
+    x_P = poses_from_rows(log.X_WP_believed[[last]])[0, :3, 0]
+    error_along = (log.X_WO_vision[last, :3] - log.X_WO_true[last, :3]) @ x_P
+    assert abs(error_along) > 0.01, error_along
+    corrected = error_along + 1e-3 * probe["estimate_moved_mm"]
+    assert abs(corrected) < 0.5 * abs(error_along), (error_along, corrected)
