@@ -161,6 +161,55 @@ def per_object_table(results: Path) -> None:
     print()
 
 
+def _trials_of(directory: Path) -> list[dict]:
+    from fusion_systems.sweep import TRIALS_FILE, read_trials
+
+    path = directory / TRIALS_FILE
+    return read_trials(path) if path.is_file() else []
+
+
+def active_touch_table(results: Path) -> None:
+    """What the probe buys: the sweep over the objects with active touch
+    (``results/sweep_objects_probe``) beside the one without, on the seeds
+    both ran; per object, ``per_object_summary`` of each."""
+    from fusion_systems.sweep import per_object_summary, run_key
+
+    probe = _trials_of(results / "sweep_objects_probe")
+    plain = _trials_of(results / "sweep_objects")
+    both = {run_key(t) for t in probe} & {run_key(t) for t in plain}
+    if not both:
+        return
+    without, with_ = (per_object_summary([t for t in trials
+                                          if run_key(t) in both])
+                      for trials in (plain, probe))
+    seeds = sorted({seed for seed, _ in both})
+    print(f"Active touch: seeds {seeds[0]}-{seeds[-1]} of the sweep over the "
+          "objects, without / with the probe:\n")
+    print("| object | seeds | success fused | success vision only | "
+          "fused translation over the hold (mm) | "
+          "fused rotation over the hold (deg) | "
+          "fused rotation worse by > 1° |")
+    print("|---|---|---|---|---|---|---|")
+
+    def percent(value):
+        return "–" if value is None else f"{100 * value:.0f} %"
+
+    for name in sorted(without):
+        A, B = without[name], with_[name]
+        print(f"| {name} | {A['trials']} | "
+              f"{percent(A['success_rate_fused'])} / "
+              f"{percent(B['success_rate_fused'])} | "
+              f"{percent(A['success_rate_vision_only'])} / "
+              f"{percent(B['success_rate_vision_only'])} | "
+              f"{_cell(A['median_fused_translation_mm'], 1)} / "
+              f"{_cell(B['median_fused_translation_mm'], 1)} | "
+              f"{_cell(A['median_fused_rotation_deg'], 1)} / "
+              f"{_cell(B['median_fused_rotation_deg'], 1)} | "
+              f"{percent(A['rotation_worse_rate'])} / "
+              f"{percent(B['rotation_worse_rate'])} |")
+    print()
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("results", type=Path)
@@ -171,6 +220,7 @@ def main(argv=None) -> int:
     reality_gap_table(args.results)
     sweep_table(args.results)
     per_object_table(args.results)
+    active_touch_table(args.results)
     return 0
 
 

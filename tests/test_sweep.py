@@ -335,3 +335,23 @@ def test_the_per_object_table_has_a_row_per_object(tmp_path, threads_client,
     # Two seeds each; fake runs succeed fused and fail vision only.
     assert rows == [f"| {name} | 2 | 100 % | 0 % | – / – | – / – | – |"
                     for name in ("box", "can")]
+
+
+def test_the_active_touch_table_compares_the_seeds_both_sweeps_ran(
+        tmp_path, threads_client, capsys):
+    """benchmarks/results_tables.py sets results/sweep_objects_probe beside
+    results/sweep_objects, on the seeds both hold."""
+    from conftest import load_module
+    from fusion_systems.paths import PROJECT_ROOT
+
+    tables = load_module(PROJECT_ROOT / "benchmarks" / "results_tables.py",
+                         "results_tables")
+    for name, trials in (("sweep_objects", 4), ("sweep_objects_probe", 2)):
+        run_sweep(tmp_path / name, SweepConfig(trials=trials, objects=["box", "can"]),
+                  client=threads_client, trial_function=fake_trial)
+    tables.active_touch_table(tmp_path)
+    out = capsys.readouterr().out
+    assert "seeds 0-1" in out
+    rows = [line for line in out.splitlines() if line.startswith(("| box", "| can"))]
+    assert rows == [f"| {name} | 1 | 100 % / 100 % | 0 % / 0 % | – / – | – / – | – / – |"
+                    for name in ("box", "can")]
