@@ -55,6 +55,7 @@ results: setup
 	DRAKE_ALLOW_NETWORK=meshcat $(VENV)/bin/fusion-sim sweep --trials 25 --out $(RESULTS)/sweep_objects
 	DRAKE_ALLOW_NETWORK=meshcat $(VENV)/bin/fusion-sim sweep --trials 10 --scenario_text '{controller: {probe_finger: middle}, simulation_duration: 25.0}' --out $(RESULTS)/sweep_objects_probe
 	$(RUN) --scenario_name Probe --out $(RESULTS)/probe
+	$(RUN) --scenario_name Ideal --scenario_text '{controller: {probe_finger: middle}, simulation_duration: 25.0}' --out $(RESULTS)/ideal_probe
 	DRAKE_ALLOW_NETWORK=meshcat $(PY) benchmarks/rectifier.py --objects can --trials 200 --fusion-trials 25 --cases paper_sim,scanned_5_contacts,scanned_3_contacts,large_error --solvers paper,fast,fast_prior,scipy_lm --json $(RESULTS)/rectifier.json
 	DRAKE_ALLOW_NETWORK=meshcat $(PY) benchmarks/contact_localisation.py --json $(RESULTS)/contact_localisation.json
 	DRAKE_ALLOW_NETWORK=meshcat $(PY) benchmarks/vision.py --trials 16 --json $(RESULTS)/vision.json
