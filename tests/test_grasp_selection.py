@@ -13,7 +13,7 @@ from fusion_systems.grasping import HandArmKinematics, ObjectShape, object_shape
 from fusion_systems.grasping.phases import GraspControllerConfig, GraspSequencer
 from fusion_systems.grasping.selection import (felt_shift, grasp_information,
                                                name_twist, predict_contacts,
-                                               score_grasp)
+                                               predict_probe, score_grasp)
 from fusion_systems.pose_fitting.observability import eigh, free_from_eigen
 
 # A 50 x 70 x 120 mm box standing on its base (O at the footprint's centre).
@@ -145,3 +145,32 @@ def test_score_names_what_is_free_on_the_robot_s_own_model(kinematics):
     score = score_grasp(sampled, X_PO, sequencer._closures, sequencer._p_PT,
                         hand.TIP_RADIUS)
     assert score.free_directions == exact.free_directions
+
+
+def test_a_probe_of_the_near_face_leaves_the_pinched_box_nothing_free(kinematics):
+    # The pinch across the box's y faces leaves the slide along x (the
+    # approach) free; the middle fingertip, curled onto the palm's centre
+    # line, meets the near face (x = -25 mm in O) head on, and with its
+    # contact nothing is free.
+    sequencer = GraspSequencer(GraspControllerConfig(probe_finger="middle"), BOX,
+                               kinematics=kinematics, p_WBase=np.zeros(3))
+    record, grasp, score = sequencer.choose(_at(0.0))[0]
+    assert record["free_directions"] == ["translation along the object's x"]
+    assert record["probe"]["planned"] and record["probe"]["free_directions_after"] == []
+    X_PO = grasp.X_WP_grasp.inverse() @ _at(0.0)
+    travel = sequencer.config.pregrasp_distance
+    probe = predict_probe(BOX, X_PO, sequencer._p_PT_probe, hand.TIP_RADIUS, travel)
+    assert probe.found[0]
+    np.testing.assert_allclose(probe.m_O[0], [-1.0, 0.0, 0.0], atol=1e-9)
+    assert probe.p_O[0, 0] == pytest.approx(-SIDES[0] / 2, abs=1e-9)
+    # The tip's foremost point reaches the face once the palm has come as
+    # far as the face was ahead of it at the pre-grasp (to the sweep's
+    # 0.5 mm step).
+    face_ahead = X_PO.translation()[0] - SIDES[0] / 2 + travel
+    expected = face_ahead - sequencer._p_PT_probe[0] - hand.TIP_RADIUS
+    assert probe.closure[0] == pytest.approx(expected, abs=0.5e-3 + 1e-9)
+    # An object 10 mm further away is touched 10 mm later: the controller's
+    # correction of its estimate along the approach.
+    X_PO_far = RigidTransform(X_PO.rotation(), X_PO.translation() + [0.01, 0.0, 0.0])
+    far = predict_probe(BOX, X_PO_far, sequencer._p_PT_probe, hand.TIP_RADIUS, travel)
+    assert far.closure[0] - probe.closure[0] == pytest.approx(0.01, abs=0.5e-3 + 1e-9)
