@@ -41,8 +41,9 @@ test: setup
 	DRAKE_ALLOW_NETWORK=meshcat $(PY) -m pytest -q -ra
 
 # Every number and figure README.md quotes, from the JSON these write (about
-# four hours on 2 cores: the 50-trial can sweep and the 25-trial sweep over
-# the objects one to two hours each). README's tables say which of these made them.
+# five hours on 2 cores: the 50-trial can sweep and the 25-trial sweeps over
+# the objects, without and with the probe, about one to two hours each).
+# README's tables say which of these made them.
 RUN := DRAKE_ALLOW_NETWORK=meshcat $(VENV)/bin/fusion-sim run
 results: setup
 	$(RUN) --out $(RESULTS)/default
@@ -53,7 +54,7 @@ results: setup
 	DRAKE_ALLOW_NETWORK=meshcat $(PY) benchmarks/reality_gap.py --trials 1 --objects can --json $(RESULTS)/reality_gap.json --plot $(RESULTS)/reality_gap.png
 	DRAKE_ALLOW_NETWORK=meshcat $(VENV)/bin/fusion-sim sweep --objects can --trials 50 --out $(RESULTS)/sweep
 	DRAKE_ALLOW_NETWORK=meshcat $(VENV)/bin/fusion-sim sweep --trials 25 --out $(RESULTS)/sweep_objects
-	DRAKE_ALLOW_NETWORK=meshcat $(VENV)/bin/fusion-sim sweep --trials 10 --scenario_text '{controller: {probe_finger: middle}, simulation_duration: 25.0}' --out $(RESULTS)/sweep_objects_probe
+	DRAKE_ALLOW_NETWORK=meshcat $(VENV)/bin/fusion-sim sweep --trials 25 --scenario_text '{controller: {probe_finger: middle}, simulation_duration: 25.0}' --out $(RESULTS)/sweep_objects_probe
 	$(RUN) --scenario_name Probe --out $(RESULTS)/probe
 	$(RUN) --scenario_name Ideal --scenario_text '{controller: {probe_finger: middle}, simulation_duration: 25.0}' --out $(RESULTS)/ideal_probe
 	DRAKE_ALLOW_NETWORK=meshcat $(PY) benchmarks/rectifier.py --objects can --trials 200 --fusion-trials 25 --cases paper_sim,scanned_5_contacts,scanned_3_contacts,large_error --solvers paper,fast,fast_prior,scipy_lm --json $(RESULTS)/rectifier.json
