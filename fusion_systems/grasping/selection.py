@@ -185,17 +185,24 @@ def score_grasp(shape: ObjectShape, X_PO: RigidTransform, closures, p_PT,
     object estimated at ``X_PO``."""
     contacts = predict_contacts(shape, X_PO, np.asarray(closures, float),
                                 np.asarray(p_PT, float), tip_radius)
-    radius = shape_radius(shape)
     found = contacts.found
-    H = grasp_information(contacts.p_O[found], contacts.m_O[found], radius)
-    eigenvalues, vectors = eigh(H)
+    free, names, weakest = _free_and_weakest(contacts.p_O[found],
+                                             contacts.m_O[found], shape)
+    return GraspScore(
+        contacts=contacts, free_twists=free, free_directions=names,
+        weakest=weakest, feasible=bool(found[thumb] and found.sum() >= 2))
+
+
+def _free_and_weakest(p_O, m_O, shape: ObjectShape):
+    """The twists contacts at ``p_O`` with normals ``m_O`` (and the table)
+    leave free, their names, and the smallest constrained eigenvalue of
+    their scaled information matrix."""
+    radius = shape_radius(shape)
+    eigenvalues, vectors = eigh(grasp_information(p_O, m_O, radius))
     free = free_from_eigen(eigenvalues, vectors, radius, FREE_THRESHOLD)
     constrained = eigenvalues[eigenvalues > FREE_THRESHOLD * eigenvalues[-1]]
-    return GraspScore(
-        contacts=contacts, free_twists=free,
-        free_directions=tuple(name_twist(t, radius) for t in free),
-        weakest=float(constrained.min()) if len(constrained) else 0.0,
-        feasible=bool(found[thumb] and found.sum() >= 2))
+    return (free, tuple(name_twist(t, radius) for t in free),
+            float(constrained.min()) if len(constrained) else 0.0)
 
 
 def predict_probe(shape: ObjectShape, X_PO: RigidTransform,
@@ -219,14 +226,11 @@ def probe_information(score: GraspScore, probe: PredictedContacts,
     the table's support) leave free, and their weakest constrained
     information (as in :class:`GraspScore`)."""
     contacts = score.contacts
-    p_O = np.vstack([contacts.p_O[contacts.found], probe.p_O[probe.found]])
-    m_O = np.vstack([contacts.m_O[contacts.found], probe.m_O[probe.found]])
-    radius = shape_radius(shape)
-    eigenvalues, vectors = eigh(grasp_information(p_O, m_O, radius))
-    free = free_from_eigen(eigenvalues, vectors, radius, FREE_THRESHOLD)
-    constrained = eigenvalues[eigenvalues > FREE_THRESHOLD * eigenvalues[-1]]
-    return (tuple(name_twist(t, radius) for t in free),
-            float(constrained.min()) if len(constrained) else 0.0)
+    _, names, weakest = _free_and_weakest(
+        np.vstack([contacts.p_O[contacts.found], probe.p_O[probe.found]]),
+        np.vstack([contacts.m_O[contacts.found], probe.m_O[probe.found]]),
+        shape)
+    return names, weakest
 
 
 def candidate_grasps(X_WO: RigidTransform, shape: ObjectShape, *, p_WBase,
