@@ -37,8 +37,10 @@ $(STAMP): pyproject.toml | system-packages
 demo: setup
 	DRAKE_ALLOW_NETWORK=meshcat $(VENV)/bin/fusion-sim run --out $(RESULTS)/default
 
+# The suite in parallel on up to 4 processes (a closed-loop trial takes a
+# core; each process needs about 2 GB).
 test: setup
-	DRAKE_ALLOW_NETWORK=meshcat $(PY) -m pytest -q -ra
+	DRAKE_ALLOW_NETWORK=meshcat $(PY) -m pytest -q -ra -n auto --maxprocesses 4 --dist worksteal
 
 # Every number and figure README.md quotes, from the JSON these write (about
 # five hours on 2 cores: the 50-trial can sweep and the 25-trial sweeps over

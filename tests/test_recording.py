@@ -32,9 +32,10 @@ SCENE_THRESHOLD = 25
 def screenshot(html: Path, png: Path) -> np.ndarray:
     """The page as (HEIGHT, WIDTH, 3) floats in [0, 1], rendered by headless
     chromium on the CPU (SwiftShader)."""
-    # Headless chromium on SwiftShader takes about 15 s here but has hung
-    # now and then (seen twice in a full suite): a hung attempt is retried
-    # once in a fresh profile.
+    # Headless chromium on SwiftShader takes about 15 s here (up to 30 s
+    # beside the parallel suite) but has hung now and then (seen twice in a
+    # full suite): a hung attempt is stopped after 60 s and retried once in
+    # a fresh profile.
     for attempt in range(2):
         with tempfile.TemporaryDirectory() as profile:
             try:
@@ -47,7 +48,7 @@ def screenshot(html: Path, png: Path) -> np.ndarray:
                      f"--window-size={WIDTH},{HEIGHT}",
                      "--virtual-time-budget=15000", f"--screenshot={png}",
                      html.resolve().as_uri()],
-                    check=True, capture_output=True, timeout=120)
+                    check=True, capture_output=True, timeout=60)
                 break
             except subprocess.TimeoutExpired:
                 if attempt == 1:
