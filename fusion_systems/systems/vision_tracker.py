@@ -158,18 +158,16 @@ class VisionTracker(LeafSystem):
             return previous.X_WO, "from the last track"
         return None, ""
 
-    def _robot_pixels(self, context, depth, X_WO_start, plane, T_robot):
-        """The robot's pixels in the tracker's window and the self-filter's
-        registration, refined from ``T_robot``; (None, ``T_robot``) without
-        the kinematics or the measured state."""
+    def _robot_pixels(self, context, depth, window, plane, T_robot):
+        """The robot's pixels in the tracker's ``window`` and the
+        self-filter's registration, refined from ``T_robot``; (None,
+        ``T_robot``) without the kinematics or the measured state."""
         if self._kinematics is None or not self._state_in.HasValue(context):
             return None, T_robot
         plant = self._kinematics.plant
         q = self._state_in.Eval(context)[:plant.num_positions()]
         plant.SetPositions(self._robot_context, q)
         p_WR, n_WR = self._robot.in_world(plant, self._robot_context)
-        window = prediction_window(self._intrinsics, self._X_WC, self._model,
-                                   X_WO_start, self._config.margin)
         mask, T, _ = robot_pixels(
             depth, self._intrinsics, self._X_WC, p_WR, n_WR, window,
             T_init=T_robot, table_plane_C=plane,
@@ -192,22 +190,23 @@ class VisionTracker(LeafSystem):
         else:
             frames += 1
             z = np.array(image.data[:, :, 0], dtype=np.float32)
+            window = prediction_window(self._intrinsics, self._X_WC,
+                                       self._model, X_WO_start,
+                                       self._config.margin)
             if self._noise is not None:
                 # Only the pixels the tracker reads (and the first frame
                 # whole, for the table).
-                window = (np.s_[:, :] if plane is None else prediction_window(
-                    self._intrinsics, self._X_WC, self._model, X_WO_start,
-                    self._config.margin))
-                z[window] = add_depth_noise(
-                    z[window], focal_length=self._intrinsics.fy,
+                noised = np.s_[:, :] if plane is None else window
+                z[noised] = add_depth_noise(
+                    z[noised], focal_length=self._intrinsics.fy,
                     config=self._noise,
                     rng=np.random.default_rng([self._seed, int(round(t * 1e6))]))
             if plane is None:
                 plane = fit_table_plane(z, self._intrinsics,
                                         threshold=self._config.plane_threshold,
                                         seed=self._seed)
-            exclude, T_robot = self._robot_pixels(context, z, X_WO_start,
-                                                  plane, T_robot)
+            exclude, T_robot = self._robot_pixels(context, z, window, plane,
+                                                  T_robot)
             result = track_object(z, self._intrinsics, self._X_WC, self._model,
                                   X_WO_start, exclude=exclude,
                                   table_plane_C=plane, config=self._config)
