@@ -168,23 +168,27 @@ def _trials_of(directory: Path) -> list[dict]:
     return read_trials(path) if path.is_file() else []
 
 
-def active_touch_table(results: Path) -> None:
-    """What the probe buys: the sweep over the objects with active touch
-    (``results/sweep_objects_probe``) beside the one without, on the seeds
-    both ran; per object, ``per_object_summary`` of each."""
+def comparison_table(results: Path, other: str, heading: str) -> None:
+    """The sweep over the objects (``results/sweep_objects``) beside another
+    of its settings (``results/<other>``), on the seeds both ran; per object
+    and over all of them, ``per_object_summary`` of each."""
     from fusion_systems.sweep import per_object_summary, run_key
 
-    probe = _trials_of(results / "sweep_objects_probe")
+    changed = _trials_of(results / other)
     plain = _trials_of(results / "sweep_objects")
-    both = {run_key(t) for t in probe} & {run_key(t) for t in plain}
+    both = {run_key(t) for t in changed} & {run_key(t) for t in plain}
     if not both:
         return
-    without, with_ = (per_object_summary([t for t in trials
-                                          if run_key(t) in both])
-                      for trials in (plain, probe))
+
+    def summary(trials):
+        common = [t for t in trials if run_key(t) in both]
+        return {**per_object_summary(common),
+                **per_object_summary([{**t, "object": "all"} for t in common])}
+
+    without, with_ = summary(plain), summary(changed)
     seeds = sorted({seed for seed, _ in both})
-    print(f"Active touch: seeds {seeds[0]}-{seeds[-1]} of the sweep over the "
-          "objects, without / with the probe:\n")
+    print(f"{heading}: seeds {seeds[0]}-{seeds[-1]} of the sweep over the "
+          f"objects, sweep_objects / {other}:\n")
     print("| object | seeds | success fused | success vision only | "
           "fused translation over the hold (mm) | "
           "fused rotation over the hold (deg) | "
@@ -194,7 +198,7 @@ def active_touch_table(results: Path) -> None:
     def percent(value):
         return "–" if value is None else f"{100 * value:.0f} %"
 
-    for name in sorted(without):
+    for name in sorted(without, key=lambda n: (n == "all", n)):
         A, B = without[name], with_[name]
         print(f"| {name} | {A['trials']} | "
               f"{percent(A['success_rate_fused'])} / "
@@ -220,7 +224,10 @@ def main(argv=None) -> int:
     reality_gap_table(args.results)
     sweep_table(args.results)
     per_object_table(args.results)
-    active_touch_table(args.results)
+    comparison_table(args.results, "sweep_objects_probe",
+                     "Active touch (without / with the probe)")
+    comparison_table(args.results, "sweep_objects_model_sigma",
+                     "The model's own error in the fit (model_sigma 0 / 0.8 mm)")
     return 0
 
 

@@ -337,10 +337,11 @@ def test_the_per_object_table_has_a_row_per_object(tmp_path, threads_client,
                     for name in ("box", "can")]
 
 
-def test_the_active_touch_table_compares_the_seeds_both_sweeps_ran(
+def test_a_comparison_table_sets_two_sweeps_side_by_side_on_their_common_seeds(
         tmp_path, threads_client, capsys):
-    """benchmarks/results_tables.py sets results/sweep_objects_probe beside
-    results/sweep_objects, on the seeds both hold."""
+    """benchmarks/results_tables.py sets a second setting's sweep (here
+    results/sweep_objects_probe) beside results/sweep_objects, on the seeds
+    both hold, per object and over all of them."""
     from conftest import load_module
     from fusion_systems.paths import PROJECT_ROOT
 
@@ -349,9 +350,10 @@ def test_the_active_touch_table_compares_the_seeds_both_sweeps_ran(
     for name, trials in (("sweep_objects", 4), ("sweep_objects_probe", 2)):
         run_sweep(tmp_path / name, SweepConfig(trials=trials, objects=["box", "can"]),
                   client=threads_client, trial_function=fake_trial)
-    tables.active_touch_table(tmp_path)
+    tables.comparison_table(tmp_path, "sweep_objects_probe", "Active touch")
     out = capsys.readouterr().out
-    assert "seeds 0-1" in out
-    rows = [line for line in out.splitlines() if line.startswith(("| box", "| can"))]
-    assert rows == [f"| {name} | 1 | 100 % / 100 % | 0 % / 0 % | – / – | – / – | – / – |"
-                    for name in ("box", "can")]
+    assert "Active touch: seeds 0-1" in out
+    rows = [line for line in out.splitlines()
+            if line.startswith(("| box", "| can", "| all"))]
+    assert rows == [f"| {name} | {n} | 100 % / 100 % | 0 % / 0 % | – / – | – / – | – / – |"
+                    for name, n in (("box", 1), ("can", 1), ("all", 2))]
