@@ -3,7 +3,7 @@ moved and why it stopped.
 
 Runs one run of a sweep (the scenario, seed and object as
 ``fusion-sim sweep`` would run them, fused) and records every
-``rectify_pose`` call the station's PoseRectifier makes: the time, whether
+``rectify_pose`` call the station's PoseRectifier makes, in order: whether
 it is a grasp's first fit or a refit (whose prior is centred on that first
 fit), the contacts, the hypotheses tried, the status, the fit's motion from
 its start (rotation about and across the model's z, translation, in O) and
@@ -28,8 +28,15 @@ from fusion_systems.sweep import trial_scenario
 from fusion_systems.trial import run_trial
 
 
-def traced_trial(scenario_name: str, scenario_text: str, seed: int,
-                 object_name: str | None, duration: float | None = None
+def run_scenario(scenario_name: str, scenario_text: str, seed: int,
+                 object_name: str | None):
+    """The fused run's scenario, as ``fusion-sim sweep`` makes it."""
+    return trial_scenario(str(SCENARIOS_DIR / "default.scenarios.yaml"),
+                          scenario_name, scenario_text, seed, True,
+                          object_name)
+
+
+def traced_trial(scenario, scenario_name: str, duration: float | None = None
                  ) -> tuple[dict, list[dict]]:
     """(the run's summary, one record per fit); ``duration``: simulated
     seconds (default: the scenario's)."""
@@ -54,9 +61,6 @@ def traced_trial(scenario_name: str, scenario_text: str, seed: int,
                 1e3 * np.sqrt(np.diag(prior)[3:]), 3).tolist()})
         return fit
 
-    scenario = trial_scenario(str(SCENARIOS_DIR / "default.scenarios.yaml"),
-                              scenario_name, scenario_text, seed, True,
-                              object_name)
     pose_rectifier.rectify_pose = traced
     try:
         result = run_trial(scenario, scenario_name=scenario_name,
@@ -76,8 +80,14 @@ def main(argv=None) -> int:
     parser.add_argument("--json", default=None)
     args = parser.parse_args(argv)
     os.environ.setdefault("DRAKE_ALLOW_NETWORK", "meshcat")
-    summary, fits = traced_trial(args.scenario_name, args.scenario_text,
-                                 args.seed, args.object)
+    if args.json and not os.path.isdir(os.path.dirname(args.json) or "."):
+        parser.error(f"--json {args.json}: its folder does not exist")
+    try:
+        scenario = run_scenario(args.scenario_name, args.scenario_text,
+                                args.seed, args.object)
+    except (ValueError, FileNotFoundError) as error:
+        parser.error(str(error))
+    summary, fits = traced_trial(scenario, args.scenario_name)
     hold = summary["hold"]
     print(f"{summary['object']} seed {args.seed}: {summary['controller_status']}; "
           f"over the hold vision {hold['vision']['median_rotation_deg']}°, "
