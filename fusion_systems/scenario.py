@@ -181,6 +181,13 @@ class RectifierConfig:
     # (the paper's rectifier).
     vision_prior: bool = True
 
+    # Weigh each contact by its model sample's own error as well, as the
+    # acquisition knows it (ObjectModel.sigmas_O: the depth noise where the
+    # camera saw the sample, AcquisitionConfig.unseen_sigma_m where it did
+    # not), in the fits with a vision prior; needs a model that carries
+    # them (an acquired one). False: the samples are taken as the surface.
+    model_errors: bool = False
+
     # rectify_pose's options; the fingers not in contact are obstacles the
     # size of the fingertips.
     options: RectifierOptions = dataclasses.field(

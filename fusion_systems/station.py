@@ -418,8 +418,14 @@ def _AddTouch(builder, hardware, scenario, model, kinematics):
                     localiser.get_wrenches_input_port())
     builder.Connect(hardware.GetOutputPort("hand_arm.measured_state"),
                     localiser.get_measured_state_input_port())
+    if scenario.rectifier.model_errors and model.sigmas_O is None:
+        raise ValueError(
+            "rectifier.model_errors needs a model that carries each sample's "
+            f"own error (an acquired one); the {scenario.vision.model.source} "
+            f"model {model.name!r} has none")
     rectifier = builder.AddNamedSystem("rectifier", PoseRectifier(
         model_points_O=model.points_O, model_normals_O=model.normals_O,
+        model_sigmas_O=model.sigmas_O if scenario.rectifier.model_errors else None,
         num_fingers=len(hand.FINGER_NAMES), period=period,
         method=scenario.rectifier.method, options=scenario.rectifier.options,
         enabled=scenario.rectifier.enabled,

@@ -83,6 +83,44 @@ def test_can_model_matches_the_true_cylinder():
                                report.X_WO_believed.GetAsMatrix4())
 
 
+@pytest.mark.parametrize("name", ["can", pytest.param(
+    "003_cracker_box", marks=needs_shared_data)])
+def test_each_samples_error_says_where_the_camera_saw_the_object(name):
+    X_WO_true = RigidTransform(RollPitchYaw(0, 0, 0.3), [0.5, 0.0, 0.0])
+    view, model, report, truth_W, truth_normals_O, model_W = \
+        acquire_and_compare(name, X_WO_true)
+    config = AcquisitionConfig()
+    sigmas = model.sigmas_O
+    assert sigmas.shape == (len(model.points_O),)
+    seen = sigmas < config.unseen_sigma_m
+    np.testing.assert_array_equal(sigmas[~seen], config.unseen_sigma_m)
+    # One view sees the near side and the top: under a third of the
+    # surface (measured 0.29 on the can, 0.30 on the box).
+    assert 0.2 < seen.mean() < 0.45
+    assert model.metadata["seen_fraction"] == pytest.approx(seen.mean())
+    # Every seen sample faces the camera.
+    normals_W = model.normals_O @ report.X_WO_believed.rotation().matrix().T
+    towards_camera = view.X_WC.translation() - model_W[seen]
+    assert np.all(np.sum(normals_W[seen] * towards_camera, axis=1) > 0)
+    # A seen sample's sigma is the depth noise at its range, 1.6e-3 z^2.
+    z = in_W(view.X_WC.inverse(), model_W[seen])[:, 2]
+    np.testing.assert_allclose(sigmas[seen], config.depth_sigma_coefficient * z**2)
+    # And the sigmas tell the model's error: the seen samples lie closer to
+    # the true surface than the unseen ones (measured RMS 0.60 against 0.93
+    # mm on the can, 0.59 against 3.6 on the box), within about their sigma
+    # (RMS of distance / sigma 1.02 on the can, 1.25 on the box: the voxels'
+    # own quantisation comes on top).
+    # (Point-to-plane: the true surface is sampled coarser than the model.)
+    _, nearest = cKDTree(truth_W).query(model_W)
+    truth_normals_W = truth_normals_O @ X_WO_true.rotation().matrix().T
+    distances = np.abs(np.sum((model_W - truth_W[nearest]) * truth_normals_W[nearest], 1))
+
+    def rms(x):
+        return np.sqrt(np.mean(x**2))
+    assert rms(distances[seen]) < 0.8 * rms(distances[~seen])
+    assert 0.7 < rms(distances[seen] / sigmas[seen]) < 2.0
+
+
 def test_seed_pixel_picks_that_object():
     X_WA = RigidTransform([0.45, -0.08, 0.0])
     X_WB = RigidTransform([0.55, 0.06, 0.0])

@@ -38,8 +38,10 @@ def make_model(name="can", *, seed=0, n=500, k=40) -> ObjectModel:
 def assert_models_equal(a: ObjectModel, b: ObjectModel):
     assert a.name == b.name and a.created == b.created
     assert a.metadata == b.metadata
+    assert (a.sigmas_O is None) == (b.sigmas_O is None)
     for field in ("points_O", "normals_O", "colour_view", "keypoints_px",
-                  "descriptors", "keypoints_O"):
+                  "descriptors", "keypoints_O") + (
+                      () if a.sigmas_O is None else ("sigmas_O",)):
         x, y = getattr(a, field), getattr(b, field)
         assert x.dtype == y.dtype, field
         np.testing.assert_array_equal(x, y, err_msg=field)
@@ -61,6 +63,42 @@ def test_round_trip_is_exact(tmp_path):
             ("box", 500, 0), ("can", 500, 40)]
         assert [m.name for m in db.load_all()] == ["box", "can"]
         assert db.get("box").descriptors.shape == (0, 128)
+
+
+def test_each_samples_own_error_round_trips_and_is_checked(tmp_path):
+    model = make_model()
+    with_sigmas = ObjectModel(**{**model.__dict__, "sigmas_O": np.linspace(
+        5e-4, 2e-3, len(model.points_O))})
+    with ModelDatabase(tmp_path / "m.sqlite", flag="c") as db:
+        db.add(with_sigmas)
+        db.add(make_model("box", seed=1))
+        assert_models_equal(db.get("can"), with_sigmas)
+        assert db.get("box").sigmas_O is None
+        for bad in (with_sigmas.sigmas_O[:-1], -with_sigmas.sigmas_O):
+            with pytest.raises(ValueError, match="model.sigmas_O"):
+                db.add(ObjectModel(**{**model.__dict__, "name": "bad",
+                                      "sigmas_O": bad}))
+
+
+def test_a_version_1_file_is_read_and_gains_the_sigmas_column_when_written(tmp_path):
+    path = tmp_path / "m.sqlite"
+    model = make_model()
+    with ModelDatabase(path, flag="c") as db:
+        db.add(model)
+    # Version 1 had no sigmas_O column.
+    connection = sqlite3.connect(path)
+    with connection:
+        connection.execute("ALTER TABLE models DROP COLUMN sigmas_O")
+        connection.execute("PRAGMA user_version = 1")
+    connection.close()
+    with ModelDatabase(path) as db:
+        assert_models_equal(db.get("can"), model)
+    assert sqlite3.connect(path).execute("PRAGMA user_version").fetchone()[0] == 1
+    with ModelDatabase(path, flag="w") as db:
+        db.add(make_model("box", seed=1))
+        assert db.names() == ["box", "can"] and db.get("can").sigmas_O is None
+    assert sqlite3.connect(path).execute(
+        "PRAGMA user_version").fetchone()[0] == SCHEMA_VERSION == 2
 
 
 def test_duplicate_name_is_an_error_unless_replaced(tmp_path):

@@ -163,3 +163,12 @@ def test_acquired_model_is_what_the_estimators_use():
                        X_WO_true)
     # The 3 cm / 2 degree calibration error, not a wrong object or side.
     assert 5.0 < error["translation_mm"] < 60.0, error
+
+
+def test_model_errors_need_a_model_that_carries_them():
+    """rectifier.model_errors weighs the contacts by the acquired model's
+    per-sample errors; the reference-view oracle has none, and says so."""
+    scenario = load_scenario(scenario_name="Ideal",
+                             scenario_text="{rectifier: {model_errors: true}}")
+    with pytest.raises(ValueError, match="model_errors.*reference_views"):
+        MakeFusionStation(scenario)

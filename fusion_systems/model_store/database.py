@@ -6,6 +6,9 @@ with the data, so a round trip is exact); the colour view as a PNG (lossless,
 ``cv2.imencode``); metadata as JSON.  The schema version lives in
 ``PRAGMA user_version`` and the file is marked as ours by ``PRAGMA
 application_id``, so a stranger's SQLite file is refused rather than altered.
+Version 2 added the nullable ``sigmas_O`` column (each sample's own error);
+a version-1 file is read as is (its models have no ``sigmas_O``) and gains
+the column, in one transaction, when opened for writing.
 
 Every write runs in one transaction (``with connection:``): if it fails,
 nothing already stored is lost or half-changed.  Only parameterised queries
@@ -32,7 +35,7 @@ import numpy as np
 
 from fusion_systems.model_store.record import ObjectModel
 
-SCHEMA_VERSION = 1
+SCHEMA_VERSION = 2
 # "FSMD": marks the file as a fusion_systems model database.
 APPLICATION_ID = 0x46534D44
 
@@ -48,12 +51,15 @@ CREATE TABLE models (
     keypoints_px BLOB NOT NULL,
     descriptors BLOB NOT NULL,
     keypoints_O BLOB NOT NULL,
-    metadata TEXT NOT NULL
+    metadata TEXT NOT NULL,
+    sigmas_O BLOB
 )
 """
 _COLUMNS = ("name", "created", "n_points", "n_keypoints", "points_O",
             "normals_O", "colour_view_png", "keypoints_px", "descriptors",
-            "keypoints_O", "metadata")
+            "keypoints_O", "metadata", "sigmas_O")
+# Version 1's columns: all but sigmas_O.
+_COLUMNS_V1 = _COLUMNS[:-1]
 
 
 class ModelDatabaseError(Exception):
@@ -174,12 +180,13 @@ class ModelDatabase:
                     f"PRAGMA application_id = {APPLICATION_ID:d}")
                 self._connection.execute(
                     f"PRAGMA user_version = {SCHEMA_VERSION:d}")
+            self._columns = _COLUMNS
             return
         if app_id != APPLICATION_ID:
             raise CorruptDatabaseError(
                 f"{self.path} is a SQLite database but not a fusion_systems "
                 "model database")
-        if version != SCHEMA_VERSION:
+        if version not in (1, SCHEMA_VERSION):
             raise SchemaVersionError(
                 f"{self.path} has model-database schema version {version}; "
                 f"this fusion_systems reads version {SCHEMA_VERSION}")
@@ -189,10 +196,20 @@ class ModelDatabase:
         with self._errors():
             columns = [row[1] for row in self._connection.execute(
                 "PRAGMA table_info(models)")]
-        if tuple(columns) != _COLUMNS:
+        expected = _COLUMNS_V1 if version == 1 else _COLUMNS
+        if tuple(columns) != expected:
             raise CorruptDatabaseError(
                 f"{self.path}: table 'models' has columns {columns}, "
-                f"expected {list(_COLUMNS)}")
+                f"expected {list(expected)}")
+        self._columns = expected
+        if version == 1 and self.flag != "r":
+            with self._errors(), self._connection:
+                self._connection.execute("BEGIN IMMEDIATE")
+                self._connection.execute(
+                    "ALTER TABLE models ADD COLUMN sigmas_O BLOB")
+                self._connection.execute(
+                    f"PRAGMA user_version = {SCHEMA_VERSION:d}")
+            self._columns = _COLUMNS
 
     def _scalar(self, sql: str, parameters: tuple = ()):
         return self._connection.execute(sql, parameters).fetchone()[0]
@@ -247,11 +264,11 @@ class ModelDatabase:
         """
         with self._errors():
             row = self._connection.execute(
-                f"SELECT {', '.join(_COLUMNS)} FROM models WHERE name = ?",
+                f"SELECT {', '.join(self._columns)} FROM models WHERE name = ?",
                 (name,)).fetchone()
         if row is None:
             raise self._not_found(name)
-        return _decode(row, self.path)
+        return _decode(dict(zip(self._columns, row)), self.path)
 
     def names(self) -> list[str]:
         """The stored model names, sorted."""
@@ -272,9 +289,10 @@ class ModelDatabase:
         """Every stored model, sorted by name."""
         with self._errors():
             rows = self._connection.execute(
-                f"SELECT {', '.join(_COLUMNS)} FROM models "
+                f"SELECT {', '.join(self._columns)} FROM models "
                 "ORDER BY name").fetchall()
-        return [_decode(row, self.path) for row in rows]
+        return [_decode(dict(zip(self._columns, row)), self.path)
+                for row in rows]
 
     def __contains__(self, name: str) -> bool:
         with self._errors():
@@ -375,6 +393,15 @@ def _encode(model: ObjectModel) -> tuple:
     descriptors = _checked("descriptors", model.descriptors, np.float32, 128,
                            k)
     keypoints_O = _checked("keypoints_O", model.keypoints_O, np.float64, 3, k)
+    sigmas = None
+    if model.sigmas_O is not None:
+        sigmas = np.asarray(model.sigmas_O)
+        if sigmas.shape != (len(points),) or not np.issubdtype(sigmas.dtype, np.number) \
+                or not np.all(np.isfinite(sigmas) & (sigmas >= 0)):
+            raise ValueError(f"model.sigmas_O must be ({len(points)},) finite "
+                             f"standard deviations >= 0, got {sigmas.dtype} "
+                             f"{sigmas.shape}")
+        sigmas = _array_blob(sigmas.astype(np.float64, copy=False))
     view = np.asarray(model.colour_view)
     if view.ndim != 3 or view.shape[2] != 3 or view.dtype != np.uint8:
         raise ValueError("model.colour_view must be an (H, W, 3) uint8 RGB "
@@ -390,11 +417,10 @@ def _encode(model: ObjectModel) -> tuple:
     return (model.name, str(model.created), len(points), k,
             _array_blob(points), _array_blob(normals), png.tobytes(),
             _array_blob(keypoints_px), _array_blob(descriptors),
-            _array_blob(keypoints_O), metadata)
+            _array_blob(keypoints_O), metadata, sigmas)
 
 
-def _decode(row: tuple, path: Path) -> ObjectModel:
-    values = dict(zip(_COLUMNS, row))
+def _decode(values: dict, path: Path) -> ObjectModel:
     try:
         bgr = cv2.imdecode(np.frombuffer(values["colour_view_png"], np.uint8),
                            cv2.IMREAD_COLOR)
@@ -409,7 +435,9 @@ def _decode(row: tuple, path: Path) -> ObjectModel:
             descriptors=_blob_array(values["descriptors"]),
             keypoints_O=_blob_array(values["keypoints_O"]),
             created=values["created"],
-            metadata=json.loads(values["metadata"]))
+            metadata=json.loads(values["metadata"]),
+            sigmas_O=(None if values.get("sigmas_O") is None
+                      else _blob_array(values["sigmas_O"])))
     except (ValueError, TypeError, OSError) as error:
         raise CorruptDatabaseError(
             f"model {values['name']!r} in {path} cannot be decoded "

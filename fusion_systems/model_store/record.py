@@ -24,6 +24,10 @@ class ObjectModel:
         metadata: JSON-serialisable provenance (e.g. the acquisition
             camera, or in simulation the true pose of O in the object body,
             ``"X_BO"`` as a 4x4 list, used only for evaluation).
+        sigmas_O: (N,) standard deviation (m) of each of ``points_O``'s own
+            error along its normal, as the acquisition knows it (the depth
+            noise where a view saw the sample, a larger guess where none
+            did); None: unknown, the samples taken as the true surface.
     """
 
     name: str
@@ -35,3 +39,4 @@ class ObjectModel:
     keypoints_O: np.ndarray
     created: str
     metadata: dict = dataclasses.field(default_factory=dict)
+    sigmas_O: np.ndarray | None = None

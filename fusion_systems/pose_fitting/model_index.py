@@ -56,7 +56,9 @@ class ModelIndex:
             neighbours' planes predict otherwise by about this much: zero on
             a plane, tiny on a smooth densely sampled surface, the facets'
             normal noise times their distance on a scan, and the distance
-            to the crease near an edge.
+            to the crease near an edge; plus the sample's own error
+            squared when the model gives one (``model_index``'s
+            ``sigmas_O``: an acquired model's, from how the camera saw it).
         normal_variances_O: (N,) the same for the normals (rad^2 per tangent
             axis): half the mean |m_k - m|^2 over the neighbours; large near
             a crease, where which face a contact lies on is not known.
@@ -65,6 +67,8 @@ class ModelIndex:
             length that makes rotations and translations comparable.
         spacing: Median distance between neighbouring samples (m).
         centre: The points' centroid in O.
+        sigmas_O: (N,) each sample's own error (m, along its normal; see
+            ``model_index``), or None: the samples are of the surface.
     """
 
     points_O: np.ndarray
@@ -76,6 +80,7 @@ class ModelIndex:
     radius: float
     spacing: float
     centre: np.ndarray
+    sigmas_O: np.ndarray | None = None
 
     def __post_init__(self):
         # Points, normals, plane and normal maps side by side: one gather per query.
@@ -84,7 +89,9 @@ class ModelIndex:
              plane_maps(self.points_O, self.normals_O, self.radius).reshape(-1, 28),
              normal_maps(self.points_O, self.normals_O,
                          self.shape_operators_O).reshape(-1, 12),
-             self.plane_variances_O[:, None], self.normal_variances_O[:, None]]))
+             self.plane_variances_O[:, None], self.normal_variances_O[:, None],
+             (np.zeros(len(self.points_O)) if self.sigmas_O is None
+              else self.sigmas_O**2)[:, None]]))
 
     def nearest(self, p_O: np.ndarray):
         """Nearest model point of each row of ``p_O``: (indices, points,
@@ -94,8 +101,9 @@ class ModelIndex:
         return index, rows[:, :3], rows[:, 3:6]
 
     def nearest_rows(self, p_O: np.ndarray) -> np.ndarray:
-        """(M, 48) rows [point (3), normal (3), plane map (7 x 4, row-major),
-        normal map (3 x 4, row-major), plane variance, normal variance] of
+        """(M, 49) rows [point (3), normal (3), plane map (7 x 4, row-major),
+        normal map (3 x 4, row-major), plane variance, normal variance, the
+        sample's own error variance (``sigmas_O`` squared, else 0)] of
         the nearest sample of each row of
         ``p_O`` (finite, M >= 1; see :func:`plane_maps`, :func:`normal_maps`),
         for the fast method's loop."""
@@ -214,7 +222,7 @@ def plane_distances(p, s, m, spacing: float) -> np.ndarray:
 
 
 def _fingerprint(array: np.ndarray | None):
-    if array is None or array.ndim != 2 or len(array) == 0:
+    if array is None or array.ndim not in (1, 2) or len(array) == 0:
         return None  # not cached: validation will say what is wrong
     step = max(1, len(array) // _CHECKSUM_ROWS)
     sample = np.ascontiguousarray(array[::step])
@@ -236,20 +244,25 @@ def estimate_normals(points_O: np.ndarray) -> np.ndarray:
     return normals
 
 
-def model_index(model_points_O, normals_O=None) -> ModelIndex:
+def model_index(model_points_O, normals_O=None, sigmas_O=None) -> ModelIndex:
     """The (cached) :class:`ModelIndex` of a model.
 
     Args:
         model_points_O: (N, 3) model points in O.
         normals_O: Optional (N, 3) unit outward normals; estimated when None.
+        sigmas_O: Optional (N,) standard deviation (m) of each sample's own
+            error along its normal (``ObjectModel.sigmas_O``), added to its
+            ``plane_variances_O``; None: the samples are of the surface.
 
     Raises:
-        ValueError: for an empty, non-finite or degenerate model, or bad
-            normals.
+        ValueError: for an empty, non-finite or degenerate model, bad
+            normals, or sigmas that are not N finite values >= 0.
     """
-    cacheable = isinstance(model_points_O, np.ndarray) and (
-        normals_O is None or isinstance(normals_O, np.ndarray))
-    key = (_fingerprint(model_points_O), _fingerprint(normals_O)) if cacheable else (None,)
+    cacheable = isinstance(model_points_O, np.ndarray) and all(
+        a is None or isinstance(a, np.ndarray) for a in (normals_O, sigmas_O))
+    key = ((_fingerprint(model_points_O), _fingerprint(normals_O),
+            _fingerprint(sigmas_O))
+           if cacheable else (None,))
     if key[0] is not None and key in _cache:
         _cache.move_to_end(key)
         return _cache[key][0]
@@ -262,16 +275,24 @@ def model_index(model_points_O, normals_O=None) -> ModelIndex:
     gaps, _ = tree.query(points[:: max(1, len(points) // 2000)], k=2)
     spacing = float(np.median(gaps[:, 1]))
     plane_variances, normal_variances = local_variances(points, normals, tree)
+    sigmas = None
+    if sigmas_O is not None:
+        sigmas = np.asarray(sigmas_O, dtype=float)
+        if sigmas.shape != (len(points),) or not np.all(np.isfinite(sigmas) & (sigmas >= 0)):
+            raise ValueError(f"sigmas_O must be {len(points)} finite standard "
+                             f"deviations >= 0 (one per model point), got shape "
+                             f"{sigmas.shape}")
+        plane_variances = plane_variances + sigmas**2
     index = ModelIndex(
         points_O=points, normals_O=normals,
         shape_operators_O=shape_operators(points, normals, tree, spacing=spacing),
         plane_variances_O=plane_variances, normal_variances_O=normal_variances,
         tree=tree,
         radius=float(np.sqrt(np.mean(np.sum((points - points.mean(0))**2, 1)))),
-        spacing=spacing, centre=points.mean(axis=0))
+        spacing=spacing, centre=points.mean(axis=0), sigmas_O=sigmas)
     if key[0] is not None:
         # Keep the caller's arrays alive with the entry so their ids stay theirs.
-        _cache[key] = (index, model_points_O, normals_O)
+        _cache[key] = (index, model_points_O, normals_O, sigmas_O)
         while len(_cache) > _CACHE_SIZE:
             _cache.popitem(last=False)
     return index

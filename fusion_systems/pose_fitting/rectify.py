@@ -23,7 +23,8 @@ def rectify_pose(model_points_O, p_PC, X_PO_init: RigidTransform, *,
                  method: str = "fast", n_PC=None, normals_O=None,
                  options: RectifierOptions | None = None,
                  obstacles_P=None, prior_covariance=None,
-                 X_PO_prior: RigidTransform | None = None) -> PoseFit:
+                 X_PO_prior: RigidTransform | None = None,
+                 model_sigmas_O=None) -> PoseFit:
     """Rectifies the pose of a grasped object so its surface meets the contacts.
 
     Args:
@@ -52,6 +53,10 @@ def rectify_pose(model_points_O, p_PC, X_PO_init: RigidTransform, *,
             for a fit that starts elsewhere: a tracking fit starts from the
             last one and keeps the grasp's first fit as the prior's mean, so
             the directions touch cannot see do not random-walk.
+        model_sigmas_O: Optional (N,) standard deviation (m) of each model
+            point's own error along its normal (an acquired model's
+            ``ObjectModel.sigmas_O``): with a prior ("fast"), a contact
+            whose nearest sample the camera never saw pulls less.
 
     Returns:
         A :class:`PoseFit`; its ``covariance`` includes the prior ("fast").
@@ -78,7 +83,7 @@ def rectify_pose(model_points_O, p_PC, X_PO_init: RigidTransform, *,
     if X_PO_prior is not None:
         check_pose(X_PO_prior, "X_PO_prior")
     start = time.perf_counter()
-    index = model_index(model_points_O, normals_O)
+    index = model_index(model_points_O, normals_O, model_sigmas_O)
     time_lookup = time.perf_counter() - start
     if method == "paper":
         return fit_paper(index, contacts, X_PO_init, options=options)

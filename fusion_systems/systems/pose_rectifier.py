@@ -207,6 +207,7 @@ class PoseRectifier(LeafSystem):
 
     def __init__(self, *, model_points_O: np.ndarray,
                  model_normals_O: np.ndarray | None = None,
+                 model_sigmas_O: np.ndarray | None = None,
                  num_fingers: int = 4, period: float = 0.01,
                  method: str = "fast",
                  options: RectifierOptions | None = None,
@@ -217,6 +218,10 @@ class PoseRectifier(LeafSystem):
         Args:
             model_points_O, model_normals_O: (N, 3) the object model's
                 surface points in O and their outward normals (or None).
+            model_sigmas_O: (N,) each point's own error (m, along its
+                normal; an acquired model's ``ObjectModel.sigmas_O``), which
+                weighs the contacts in the fits with a vision prior; None:
+                the points are taken as the surface.
             num_fingers: n, the number of fingertips.
             period: the update period, seconds (1 / tactile rate).
             method, options: passed to ``rectify_pose``.
@@ -250,9 +255,11 @@ class PoseRectifier(LeafSystem):
         self._support_sigma = tuple(float(x) for x in support_sigma)
         self._points_O = points
         self._normals_O = model_normals_O
+        self._sigmas_O = (None if model_sigmas_O is None
+                          else np.asarray(model_sigmas_O, float))
         # The fit's own model index (cached by rectify_pose too): distances
         # to the sampled surface, point-to-plane.
-        self._index = model_index(points, model_normals_O)
+        self._index = model_index(points, model_normals_O, self._sigmas_O)
         self._n = int(num_fingers)
         self._method = method
         self._options = options
@@ -540,7 +547,8 @@ class PoseRectifier(LeafSystem):
                 method=self._method, n_PC=n_PC,
                 normals_O=self._normals_O, options=self._options,
                 obstacles_P=u.p_PT[~u.mask], prior_covariance=prior,
-                X_PO_prior=X_PO_first if tracking else None)
+                X_PO_prior=X_PO_first if tracking else None,
+                model_sigmas_O=self._sigmas_O)
         except (ValueError, RuntimeError) as error:  # never crash the run
             store(X_PO_start, f"fit failed ({error}); kept the "
                   f"{'last' if tracking else 'vision'} estimate",

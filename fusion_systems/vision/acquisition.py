@@ -37,7 +37,12 @@ Then, for all views together:
    onto the volume's faces, as the model's surface points, with outward
    normals (Open3D PCA normals, oriented by the gradient of the smoothed
    occupancy), and every view's SIFT keypoints inside its silhouette
-   lifted to 3D with its inpainted depth and (registered) camera pose.
+   lifted to 3D with its inpainted depth and (registered) camera pose;
+10. give each surface point its own error (``ObjectModel.sigmas_O``): a
+   point some view saw (facing that camera, inside its silhouette and
+   within the carving tolerance of its measured depth) has the sensor's
+   depth noise at its range, the least over the views that saw it; a point
+   no view saw, the extrusion's guess, ``unseen_sigma_m``.
 
 Accuracy of a single view at 0.6 m with Kinect-like noise: a Chamfer
 distance of 1.5-2.5 mm to the true surface for the can and the box- and
@@ -394,6 +399,30 @@ def _carve(occupied: np.ndarray, low: np.ndarray, X_CT: RigidTransform,
     return int(free.sum())
 
 
+def _sample_sigmas(p_W: np.ndarray, n_W: np.ndarray, views: list,
+                   config: AcquisitionConfig) -> np.ndarray:
+    """Each surface point's own error (module doc, stage 10) and whether a
+    view saw it: ``(sigmas, seen)``."""
+    sigmas = np.full(len(p_W), config.unseen_sigma_m)
+    tolerance = (1.5 * config.voxel_size_m if config.carve_tolerance_m is None
+                 else config.carve_tolerance_m)
+    for view in views:
+        X_CW = view.X_WC.inverse()
+        p_C = _transform(X_CW, p_W)
+        facing = np.einsum("ij,ij->i", p_C, n_W @ X_CW.rotation().matrix().T) < 0
+        u, v, z = _project(view.intrinsics, p_C)
+        col, row = np.rint(u).astype(int), np.rint(v).astype(int)
+        inside = facing & (z > 0) & (col >= 0) & (col < view.intrinsics.width) \
+            & (row >= 0) & (row < view.intrinsics.height)
+        idx = np.flatnonzero(inside)
+        measured = view.depth_in_mask[row[idx], col[idx]]
+        seen = idx[view.mask[row[idx], col[idx]] & np.isfinite(measured)
+                   & (np.abs(z[idx] - measured) < tolerance)]
+        sigmas[seen] = np.minimum(sigmas[seen],
+                                  config.depth_sigma_coefficient * z[seen] ** 2)
+    return sigmas
+
+
 def _surface(occupied: np.ndarray, low: np.ndarray, v: float):
     """Surface points of the voxel volume (in T) and outward normals."""
     interior = ndimage.binary_erosion(occupied, border_value=0)
@@ -613,6 +642,8 @@ def acquire_model(views, *, name: str, config: AcquisitionConfig | None = None,
     if not occupied.any():
         raise AcquisitionError("the carving removed every voxel")
     points_T, normals = _surface(occupied, low, config.voxel_size_m)
+    sigmas = _sample_sigmas(_transform(X_WT, points_T),
+                            normals @ X_WT.rotation().matrix().T, used, config)
     # O: T moved to the footprint's bounding-box centre.
     footprint = np.argwhere(occupied.any(axis=2))
     centre_T = low[:2] + (footprint.min(0) + footprint.max(0) + 1) * 0.5 \
@@ -639,7 +670,9 @@ def acquire_model(views, *, name: str, config: AcquisitionConfig | None = None,
         created=datetime.datetime.now(datetime.timezone.utc).isoformat(
             timespec="seconds"),
         metadata=_metadata(X_WO, view_reports, checked, config, points_O,
-                           first, metadata))
+                           first, dict(metadata or {}, seen_fraction=float(
+                               np.mean(sigmas < config.unseen_sigma_m)))),
+        sigmas_O=sigmas)
     extent = points_O.max(axis=0) - points_O.min(axis=0)
     report = AcquisitionReport(
         X_WO_believed=X_WO, table_normal_W=first.n_W, table_offset_m=first.d,

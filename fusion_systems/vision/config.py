@@ -295,6 +295,17 @@ class AcquisitionConfig:
     registration_min_fitness: float = 0.4
     # Seed of the plane RANSAC's sub-sampling and hypotheses.
     seed: int = 0
+    # Each model sample's own error (ObjectModel.sigmas_O). Where a view saw
+    # it, the sensor's depth noise at its range, sigma = k z^2 (Khoshelham &
+    # Oude Elberink 2012: k = 1.6e-3 / m for the Kinect; the voxels' own
+    # spread is in the fit's local variance already).
+    depth_sigma_coefficient: float = 1.6e-3
+    # Where no view saw it (the extrusion's and carving's guess): the RMS
+    # distance of such samples to the true surface in one view at 0.6 m,
+    # measured on the catalogue objects the sweeps leave out (the master
+    # chef can 1.7 mm, the tuna can 1.9 mm, the drill 5.2 mm; median 1.9;
+    # `benchmarks/acquisition_error.py`).
+    unseen_sigma_m: float = 1.9e-3
 
     def __post_init__(self):
         if self.median_filter_px not in (0, 1, 3, 5):
@@ -303,6 +314,7 @@ class AcquisitionConfig:
         _positive(self, "voxel_size_m", "plane_distance_m", "cluster_eps_m",
                   "max_height_m", "depth_agreement_m", "plane_iterations",
                   "registration_threshold_m")
+        _non_negative(self, "depth_sigma_coefficient", "unseen_sigma_m")
         if self.seed_px is not None and len(self.seed_px) != 2:
             raise ValueError("AcquisitionConfig.seed_px must be [u, v] or "
                              f"None, got {self.seed_px!r}")
