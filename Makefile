@@ -43,9 +43,9 @@ test: setup
 	DRAKE_ALLOW_NETWORK=meshcat $(PY) -m pytest -q -ra -n auto --maxprocesses 4 --dist worksteal
 
 # Every number and figure README.md quotes, from the JSON these write (about
-# seven hours on 2 cores: the 50-trial can sweep and the 25-trial sweeps over
-# the objects, plain, with the probe and with the model's error in the fit,
-# about one to two hours each).
+# nine hours on 2 cores: the 50-trial can sweep and the 25-trial sweeps over
+# the objects, plain, with the probe, with one model error in the fit and
+# with each sample's own, about one to two hours each).
 # README's tables say which of these made them.
 RUN := DRAKE_ALLOW_NETWORK=meshcat $(VENV)/bin/fusion-sim run
 results: setup
@@ -59,6 +59,7 @@ results: setup
 	DRAKE_ALLOW_NETWORK=meshcat $(VENV)/bin/fusion-sim sweep --trials 25 --out $(RESULTS)/sweep_objects
 	DRAKE_ALLOW_NETWORK=meshcat $(VENV)/bin/fusion-sim sweep --trials 25 --scenario_text '{controller: {probe_finger: middle}, simulation_duration: 25.0}' --out $(RESULTS)/sweep_objects_probe
 	DRAKE_ALLOW_NETWORK=meshcat $(VENV)/bin/fusion-sim sweep --trials 25 --scenario_text '{rectifier: {options: {model_sigma: 0.0008}}}' --out $(RESULTS)/sweep_objects_model_sigma
+	DRAKE_ALLOW_NETWORK=meshcat $(VENV)/bin/fusion-sim sweep --trials 25 --scenario_text '{rectifier: {model_errors: true}}' --out $(RESULTS)/sweep_objects_model_errors
 	$(RUN) --scenario_name Probe --out $(RESULTS)/probe
 	$(RUN) --scenario_name Ideal --scenario_text '{controller: {probe_finger: middle}, simulation_duration: 25.0}' --out $(RESULTS)/ideal_probe
 	DRAKE_ALLOW_NETWORK=meshcat $(PY) benchmarks/rectifier.py --objects can --trials 200 --fusion-trials 25 --cases paper_sim,scanned_5_contacts,scanned_3_contacts,large_error --solvers paper,fast,fast_prior,scipy_lm --json $(RESULTS)/rectifier.json
@@ -66,7 +67,9 @@ results: setup
 	DRAKE_ALLOW_NETWORK=meshcat $(PY) benchmarks/vision.py --trials 16 --json $(RESULTS)/vision.json
 	DRAKE_ALLOW_NETWORK=meshcat $(PY) benchmarks/self_filter.py --scenario_name Push --json $(RESULTS)/self_filter.json
 	DRAKE_ALLOW_NETWORK=meshcat $(PY) benchmarks/tracking_profile.py --scenario_name Push --json $(RESULTS)/tracking_profile.json --out $(RESULTS)/profile_push
+	$(PY) benchmarks/acquisition_error.py --json $(RESULTS)/acquisition_error.json
 	DRAKE_ALLOW_NETWORK=meshcat $(PY) benchmarks/fit_trace.py --object 005_tomato_soup_can --seed 2 --json $(RESULTS)/fit_trace.json
+	DRAKE_ALLOW_NETWORK=meshcat $(PY) benchmarks/fit_trace.py --object 005_tomato_soup_can --seed 2 --scenario_text '{rectifier: {model_errors: true}}' --json $(RESULTS)/fit_trace_model_errors.json
 	DRAKE_ALLOW_NETWORK=meshcat $(PY) benchmarks/fit_trace.py --object 003_cracker_box --seed 1 --scenario_text '{vision: {model: {views: 4}}}' --json $(RESULTS)/fit_trace_cracker_views4.json
 	$(PY) benchmarks/results_tables.py $(RESULTS)
 

@@ -5,6 +5,7 @@ results`` writes into a results directory (missing files are skipped).
 """
 
 import argparse
+import importlib.util
 import json
 import sys
 from pathlib import Path
@@ -214,6 +215,20 @@ def comparison_table(results: Path, other: str, heading: str) -> None:
     print()
 
 
+def acquisition_error_table(results: Path) -> None:
+    """``benchmarks/acquisition_error.py``'s table, from its JSON."""
+    path = results / "acquisition_error.json"
+    if not path.is_file():
+        return
+    spec = importlib.util.spec_from_file_location(
+        "acquisition_error", Path(__file__).with_name("acquisition_error.py"))
+    benchmark = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(benchmark)
+    print("Where a one-view model is wrong (benchmarks/acquisition_error.py):\n")
+    print(benchmark.table(json.loads(path.read_text())))
+    print()
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("results", type=Path)
@@ -228,6 +243,9 @@ def main(argv=None) -> int:
                      "Active touch (without / with the probe)")
     comparison_table(args.results, "sweep_objects_model_sigma",
                      "The model's own error in the fit (model_sigma 0 / 0.8 mm)")
+    acquisition_error_table(args.results)
+    comparison_table(args.results, "sweep_objects_model_errors",
+                     "Each sample's own error in the fit (model_errors off / on)")
     return 0
 
 

@@ -302,9 +302,10 @@ class AcquisitionConfig:
     depth_sigma_coefficient: float = 1.6e-3
     # Where no view saw it (the extrusion's and carving's guess): the RMS
     # distance of such samples to the true surface in one view at 0.6 m,
-    # measured on the catalogue objects the sweeps leave out (the master
-    # chef can 1.7 mm, the tuna can 1.9 mm, the drill 5.2 mm; median 1.9;
-    # `benchmarks/acquisition_error.py`).
+    # measured on the catalogue objects the sweeps do not simulate
+    # (`benchmarks/acquisition_error.py`, point-to-plane: the master chef
+    # can 1.6 mm, the tuna can 1.8 mm, the drill 5.2 mm, median 1.84; first
+    # measured point-to-point, median 1.86, which set this value).
     unseen_sigma_m: float = 1.9e-3
 
     def __post_init__(self):

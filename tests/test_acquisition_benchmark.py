@@ -1,0 +1,30 @@
+"""benchmarks/acquisition_error.py: where a one-view model is wrong."""
+
+import pytest
+
+from conftest import load_module
+from fusion_systems.paths import PROJECT_ROOT
+
+acquisition_error = load_module(PROJECT_ROOT / "benchmarks" / "acquisition_error.py",
+                                "acquisition_error")
+
+
+def test_the_can_model_is_wrong_where_the_camera_did_not_look():
+    result = acquisition_error.run(["can"])
+    row = result["objects"]["can"]
+    assert not row["held_out"] and result["held_out_unseen_rms_median_mm"] is None
+    # Measured: seen 0.59 mm RMS, unseen 0.94 mm; the seen samples' sigmas
+    # (the depth noise at their range) tell their error: RMS / sigma 0.99.
+    assert row["seen_rms_mm"] < 0.8 * row["unseen_rms_mm"]
+    assert 0.7 < row["seen_rms_z"] < 1.5
+    assert 0.2 < row["seen_fraction"] < 0.45
+    assert "| can | no |" in acquisition_error.table(result)
+
+
+@pytest.mark.parametrize("argv", [["--objects", "mug"], ["--views", "0"],
+                                  ["--json", "/no/such/folder/x.json"]])
+def test_bad_arguments_are_one_line_and_status_2(argv, capsys):
+    with pytest.raises(SystemExit) as exit_info:
+        acquisition_error.main(argv)
+    assert exit_info.value.code == 2
+    assert argv[0] in capsys.readouterr().err
