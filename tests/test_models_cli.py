@@ -130,6 +130,10 @@ def test_acquire_rendered_object_and_user_files(tmp_path, capsys,
     assert model.metadata["input"]["object"] == "can"
     assert model.metadata["source"] == "acquired"
     assert abs(np.ptp(model.points_O[:, 2]) - 0.115) < 0.005
+    # Each point's own error is stored, and show reports it.
+    assert model.sigmas_O.shape == (len(model.points_O),)
+    code, out, err = run("--db", db, "show", "can", cwd=tmp_path)
+    assert code == 0 and "% seen by the camera" in out, err
 
     # The same kind of view as a user's files: PNG, .npy and a camera YAML.
     X_WO = RigidTransform(RollPitchYaw(0, 0, 1.0), [0.45, 0.05, 0.0])

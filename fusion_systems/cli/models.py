@@ -229,6 +229,12 @@ def _show(args) -> str:
         lines.append(f"source:     {model.metadata['source']}")
     if "views" in model.metadata:
         lines.append(f"views:      {model.metadata['views']}")
+    if model.sigmas_O is not None:
+        seen = model.metadata.get("seen_fraction")
+        lines.append("errors:     " + ("" if seen is None else
+                                       f"{100 * seen:.0f} % seen by the camera, ")
+                     + f"sigma {np.median(model.sigmas_O) * 1000:.2f} mm median, "
+                     f"{model.sigmas_O.max() * 1000:.2f} mm max")
     if args.export_ply is not None:
         import open3d as o3d
 
