@@ -400,10 +400,11 @@ def _carve(occupied: np.ndarray, low: np.ndarray, X_CT: RigidTransform,
 
 
 def _sample_sigmas(p_W: np.ndarray, n_W: np.ndarray, views: list,
-                   config: AcquisitionConfig) -> np.ndarray:
+                   config: AcquisitionConfig) -> tuple[np.ndarray, np.ndarray]:
     """Each surface point's own error (module doc, stage 10) and whether a
     view saw it: ``(sigmas, seen)``."""
     sigmas = np.full(len(p_W), config.unseen_sigma_m)
+    seen_by_any = np.zeros(len(p_W), bool)
     tolerance = (1.5 * config.voxel_size_m if config.carve_tolerance_m is None
                  else config.carve_tolerance_m)
     for view in views:
@@ -420,7 +421,8 @@ def _sample_sigmas(p_W: np.ndarray, n_W: np.ndarray, views: list,
                    & (np.abs(z[idx] - measured) < tolerance)]
         sigmas[seen] = np.minimum(sigmas[seen],
                                   config.depth_sigma_coefficient * z[seen] ** 2)
-    return sigmas
+        seen_by_any[seen] = True
+    return sigmas, seen_by_any
 
 
 def _surface(occupied: np.ndarray, low: np.ndarray, v: float):
@@ -642,8 +644,8 @@ def acquire_model(views, *, name: str, config: AcquisitionConfig | None = None,
     if not occupied.any():
         raise AcquisitionError("the carving removed every voxel")
     points_T, normals = _surface(occupied, low, config.voxel_size_m)
-    sigmas = _sample_sigmas(_transform(X_WT, points_T),
-                            normals @ X_WT.rotation().matrix().T, used, config)
+    sigmas, seen = _sample_sigmas(_transform(X_WT, points_T),
+                                  normals @ X_WT.rotation().matrix().T, used, config)
     # O: T moved to the footprint's bounding-box centre.
     footprint = np.argwhere(occupied.any(axis=2))
     centre_T = low[:2] + (footprint.min(0) + footprint.max(0) + 1) * 0.5 \
@@ -670,8 +672,8 @@ def acquire_model(views, *, name: str, config: AcquisitionConfig | None = None,
         created=datetime.datetime.now(datetime.timezone.utc).isoformat(
             timespec="seconds"),
         metadata=_metadata(X_WO, view_reports, checked, config, points_O,
-                           first, dict(metadata or {}, seen_fraction=float(
-                               np.mean(sigmas < config.unseen_sigma_m)))),
+                           first, dict(metadata or {},
+                                       seen_fraction=float(seen.mean()))),
         sigmas_O=sigmas)
     extent = points_O.max(axis=0) - points_O.min(axis=0)
     report = AcquisitionReport(
