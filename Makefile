@@ -68,6 +68,7 @@ results: setup
 	DRAKE_ALLOW_NETWORK=meshcat $(PY) benchmarks/self_filter.py --scenario_name Push --json $(RESULTS)/self_filter.json
 	DRAKE_ALLOW_NETWORK=meshcat $(PY) benchmarks/tracking_profile.py --scenario_name Push --json $(RESULTS)/tracking_profile.json --out $(RESULTS)/profile_push
 	$(PY) benchmarks/acquisition_error.py --json $(RESULTS)/acquisition_error.json
+	$(PY) benchmarks/acquired_model_fit.py --trials 50 --json $(RESULTS)/acquired_model_fit.json
 	DRAKE_ALLOW_NETWORK=meshcat $(PY) benchmarks/fit_trace.py --object 005_tomato_soup_can --seed 2 --json $(RESULTS)/fit_trace.json
 	DRAKE_ALLOW_NETWORK=meshcat $(PY) benchmarks/fit_trace.py --object 005_tomato_soup_can --seed 2 --scenario_text '{rectifier: {model_errors: true}}' --json $(RESULTS)/fit_trace_model_errors.json
 	DRAKE_ALLOW_NETWORK=meshcat $(PY) benchmarks/fit_trace.py --object 003_cracker_box --seed 1 --scenario_text '{vision: {model: {views: 4}}}' --json $(RESULTS)/fit_trace_cracker_views4.json

@@ -215,16 +215,17 @@ def comparison_table(results: Path, other: str, heading: str) -> None:
     print()
 
 
-def acquisition_error_table(results: Path) -> None:
-    """``benchmarks/acquisition_error.py``'s table, from its JSON."""
-    path = results / "acquisition_error.json"
+def benchmark_table(results: Path, name: str, heading: str) -> None:
+    """The table of ``benchmarks/<name>.py``, from the JSON it wrote as
+    ``results/<name>.json``."""
+    path = results / f"{name}.json"
     if not path.is_file():
         return
     spec = importlib.util.spec_from_file_location(
-        "acquisition_error", Path(__file__).with_name("acquisition_error.py"))
+        name, Path(__file__).with_name(f"{name}.py"))
     benchmark = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(benchmark)
-    print("Where a one-view model is wrong (benchmarks/acquisition_error.py):\n")
+    print(f"{heading} (benchmarks/{name}.py):\n")
     print(benchmark.table(json.loads(path.read_text())))
     print()
 
@@ -243,7 +244,9 @@ def main(argv=None) -> int:
                      "Active touch (without / with the probe)")
     comparison_table(args.results, "sweep_objects_model_sigma",
                      "The model's own error in the fit (model_sigma 0 / 0.8 mm)")
-    acquisition_error_table(args.results)
+    benchmark_table(args.results, "acquisition_error", "Where a one-view model is wrong")
+    benchmark_table(args.results, "acquired_model_fit",
+                    "One fit on the acquired model")
     comparison_table(args.results, "sweep_objects_model_errors",
                      "Each sample's own error in the fit (model_errors off / on)")
     return 0
