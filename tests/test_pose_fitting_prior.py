@@ -226,9 +226,8 @@ def test_standing_on_the_support_fixes_height_and_tilt_only():
 def test_a_contact_where_the_model_was_never_seen_misleads_the_fit_less(can):
     """The model's far side (x < -1 cm) is a guess (sigmas 5 mm there, 0.5 mm
     where it was seen) and the true object is 3 mm wider there: with the
-    samples' own errors the fit stays on the three seen contacts (measured
-    0.00 mm, 0.00 deg from one start); taken as exact, the guessed side
-    pulls it 1.2 mm and 1.0 deg off after 21 starts."""
+    samples' own errors the fit stays on the three seen contacts; taken as
+    exact, the guessed side pulls it 1.2 mm and 1.0 deg off."""
     contacts = can_contacts()
     contacts[0, :2] *= 0.036 / 0.033  # azimuth 180 deg: the far side
     p_PC = X_PO_TRUE.multiply(contacts.T).T
@@ -240,13 +239,9 @@ def test_a_contact_where_the_model_was_never_seen_misleads_the_fit_less(can):
                            prior_covariance=covariance, model_sigmas_O=model_sigmas)
         error = X_PO_TRUE.inverse().multiply(fit.X_PO)
         errors[name] = (np.linalg.norm(error.translation()),
-                        error.rotation().ToAngleAxis().angle(), fit.status)
+                        error.rotation().ToAngleAxis().angle())
     assert errors["own errors"][0] < 0.1e-3 and errors["own errors"][1] < np.radians(0.1)
     assert errors["exact"][0] > 0.5e-3
-    # The far contact, three of its standard deviations from the guess, does
-    # not make the fit poor: no hypotheses searched.
-    assert "hypotheses tried" not in errors["own errors"][2]
-    assert "hypotheses tried" in errors["exact"][2]
     with pytest.raises(ValueError, match="sigmas_O"):
         model_index(can[0], can[1], sigmas[:-1])
     with pytest.raises(ValueError, match="sigmas_O"):

@@ -160,24 +160,21 @@ class _State:
     as floats), extra_cost (the normal, obstacle and prior terms); with the
     pose prior, factor (each contact's weight contact_sigma^2 / its variance,
     the model's error included, see :meth:`_Problem.evaluate`) and
-    normal_factor (the square roots of the same for the normal term) and
-    gate (how far each contact may end from its sample and still be on the
-    surface: robust_scale, or three of its standard deviations, the sensor's
-    and the sample's own error, if more); those
+    normal_factor (the square roots of the same for the normal term); those
     terms' data when they are on (for the normal term: the contacts p and
     normals n in O, the surface normals at the contacts and the shape
     operators S there).
     """
 
     __slots__ = ("G", "A", "squared", "abs_r", "extra_cost", "factor", "normal_factor",
-                 "prior", "xi", "p", "n", "normals", "S", "e", "obstacle", "gate")
+                 "prior", "xi", "p", "n", "normals", "S", "e", "obstacle")
 
     def __init__(self, G, A, squared, abs_r):
         self.G, self.A, self.squared, self.abs_r = G, A, squared, abs_r
         self.extra_cost = 0.0
         self.factor = self.normal_factor = None
         self.prior = self.xi = self.p = self.n = self.normals = self.S = self.e = None
-        self.obstacle = self.gate = None
+        self.obstacle = None
 
     @property
     def contacts_only(self) -> bool:
@@ -239,9 +236,6 @@ class _Problem:
             state.factor = (sigma2 / (sigma2 + options.model_sigma**2 + rows[:, 46])).tolist()
             normal_sigma2 = sigma2 / options.normal_weight**2 if options.normal_weight else 1.0
             state.normal_factor = np.sqrt(normal_sigma2 / (normal_sigma2 + rows[:, 47]))
-            if index.sigmas_O is not None:
-                state.gate = np.maximum(options.robust_scale,
-                                        3.0 * np.sqrt(sigma2 + rows[:, 48])).tolist()
         elif options.prior_weight > 0:
             # The contacts' motion since the start, [L w, v] (w the rotation
             # vector of R R_init^T, v = t - R R_init^T t_init).
@@ -445,9 +439,7 @@ def fit_fast(index: ModelIndex, p_PC: np.ndarray, X_PO_init: RigidTransform, *,
     largest distance) is kept. Only failing fits pay for these retries.
 
     With ``prior_covariance``, a fit that is still poor (a contact beyond
-    ``robust_scale``, or beyond three of its standard deviations where the
-    model gives its samples' own errors, or a cost improbable under
-    chi-square, see
+    ``robust_scale``, or a cost improbable under chi-square, see
     ``hypothesis_chi2_quantile``) is followed by starts from the prior's
     mean (``X_PO_prior``, else ``X_PO_init``: the vision pose) turned by each near-symmetry of the model and up to ``hypotheses - 1``
     drawn from the prior (seeded by ``hypothesis_seed``), and the one with
@@ -470,10 +462,9 @@ def fit_fast(index: ModelIndex, p_PC: np.ndarray, X_PO_init: RigidTransform, *,
             problem, problem.evaluate(G), options)
         history = problem.distances(visited)
         d = history[-1].tolist()
-        gate = visited[-1].gate or [options.robust_scale] * len(d)
         attempts.append({"problem": problem, "visited": visited, "history": history,
                          "iterations": iterations,
-                         "score": (sum(x <= g for x, g in zip(d, gate)), -max(d)),
+                         "score": (sum(x <= options.robust_scale for x in d), -max(d)),
                          "settled": settled, "status": status + note, "eigen": eigen,
                          # The negative log-posterior (contacts in units of
                          # contact_sigma), at one loss scale for every start.

@@ -67,8 +67,6 @@ class ModelIndex:
             length that makes rotations and translations comparable.
         spacing: Median distance between neighbouring samples (m).
         centre: The points' centroid in O.
-        sigmas_O: (N,) each sample's own error (m, along its normal; see
-            ``model_index``), or None: the samples are of the surface.
     """
 
     points_O: np.ndarray
@@ -80,7 +78,6 @@ class ModelIndex:
     radius: float
     spacing: float
     centre: np.ndarray
-    sigmas_O: np.ndarray | None = None
 
     def __post_init__(self):
         # Points, normals, plane and normal maps side by side: one gather per query.
@@ -89,9 +86,7 @@ class ModelIndex:
              plane_maps(self.points_O, self.normals_O, self.radius).reshape(-1, 28),
              normal_maps(self.points_O, self.normals_O,
                          self.shape_operators_O).reshape(-1, 12),
-             self.plane_variances_O[:, None], self.normal_variances_O[:, None],
-             (np.zeros(len(self.points_O)) if self.sigmas_O is None
-              else self.sigmas_O**2)[:, None]]))
+             self.plane_variances_O[:, None], self.normal_variances_O[:, None]]))
 
     def nearest(self, p_O: np.ndarray):
         """Nearest model point of each row of ``p_O``: (indices, points,
@@ -101,9 +96,8 @@ class ModelIndex:
         return index, rows[:, :3], rows[:, 3:6]
 
     def nearest_rows(self, p_O: np.ndarray) -> np.ndarray:
-        """(M, 49) rows [point (3), normal (3), plane map (7 x 4, row-major),
-        normal map (3 x 4, row-major), plane variance, normal variance, the
-        sample's own error variance (``sigmas_O`` squared, else 0)] of
+        """(M, 48) rows [point (3), normal (3), plane map (7 x 4, row-major),
+        normal map (3 x 4, row-major), plane variance, normal variance] of
         the nearest sample of each row of
         ``p_O`` (finite, M >= 1; see :func:`plane_maps`, :func:`normal_maps`),
         for the fast method's loop."""
@@ -275,7 +269,6 @@ def model_index(model_points_O, normals_O=None, sigmas_O=None) -> ModelIndex:
     gaps, _ = tree.query(points[:: max(1, len(points) // 2000)], k=2)
     spacing = float(np.median(gaps[:, 1]))
     plane_variances, normal_variances = local_variances(points, normals, tree)
-    sigmas = None
     if sigmas_O is not None:
         sigmas = np.asarray(sigmas_O, dtype=float)
         if sigmas.shape != (len(points),) or not np.all(np.isfinite(sigmas) & (sigmas >= 0)):
@@ -289,7 +282,7 @@ def model_index(model_points_O, normals_O=None, sigmas_O=None) -> ModelIndex:
         plane_variances_O=plane_variances, normal_variances_O=normal_variances,
         tree=tree,
         radius=float(np.sqrt(np.mean(np.sum((points - points.mean(0))**2, 1)))),
-        spacing=spacing, centre=points.mean(axis=0), sigmas_O=sigmas)
+        spacing=spacing, centre=points.mean(axis=0))
     if key[0] is not None:
         # Keep the caller's arrays alive with the entry so their ids stay theirs.
         _cache[key] = (index, model_points_O, normals_O, sigmas_O)

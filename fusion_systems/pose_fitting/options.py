@@ -90,11 +90,9 @@ class RectifierOptions:
     # about 4 %.
     hypotheses: int = 16
     # "fast" with prior_covariance: a fit is poor when a contact ends beyond
-    # robust_scale (or three of its standard deviations, the sensor's and
-    # its sample's own error, where the model gives those) or twice its
-    # final cost (contacts in units of their standard deviations, the
-    # model's error included, plus the Mahalanobis term) exceeds this
-    # quantile of chi-square with as many dof as contacts.
+    # robust_scale or twice its final cost (contacts in units of their
+    # standard deviations, the model's error included, plus the Mahalanobis
+    # term) exceeds this quantile of chi-square with as many dof as contacts.
     hypothesis_chi2_quantile: float = 0.999
     # "fast": seed of the hypotheses' draws (the same inputs and seed give
     # the same fit).
