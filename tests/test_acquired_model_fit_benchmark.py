@@ -13,7 +13,7 @@ benchmark = load_module(PROJECT_ROOT / "benchmarks" / "acquired_model_fit.py",
 def test_touch_takes_a_two_centimetre_start_to_millimetres_on_the_acquired_can():
     result = benchmark.run(["can"], trials=6, seed=0)
     rows = result["objects"]["can"]
-    # Measured over 50 trials: 1.6 mm with the samples taken as exact, 2.5
+    # Measured over 50 trials: 1.64 mm with the samples taken as exact, 1.87
     # mm with their own errors, from starts 2 cm off per axis along the
     # table; the axial turn stays where the start put it.
     for method in benchmark.METHODS:
