@@ -32,11 +32,12 @@ SCENE_THRESHOLD = 25
 def screenshot(html: Path, png: Path) -> np.ndarray:
     """The page as (HEIGHT, WIDTH, 3) floats in [0, 1], rendered by headless
     chromium on the CPU (SwiftShader)."""
-    # Headless chromium on SwiftShader takes about 15 s here (up to 30 s
-    # beside the parallel suite) but has hung now and then (seen twice in a
-    # full suite): a hung attempt is stopped after 60 s and retried once in
-    # a fresh profile.
-    for attempt in range(2):
+    # Headless chromium on SwiftShader takes 5-15 s here (up to 30 s
+    # beside the parallel suite) but has hung now and then (seen three
+    # times in full suites, once twice in a row): a hung attempt is stopped
+    # after 60 s and retried, up to three attempts, each in a fresh profile.
+    attempts = 3
+    for attempt in range(attempts):
         with tempfile.TemporaryDirectory() as profile:
             try:
                 subprocess.run(
@@ -51,7 +52,7 @@ def screenshot(html: Path, png: Path) -> np.ndarray:
                     check=True, capture_output=True, timeout=60)
                 break
             except subprocess.TimeoutExpired:
-                if attempt == 1:
+                if attempt == attempts - 1:
                     raise
     return imread(png)[:, :, :3]
 
