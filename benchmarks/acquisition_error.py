@@ -23,13 +23,12 @@ Usage:
 """
 
 import argparse
-import json
-import os
 
 import numpy as np
 from pydrake.math import RigidTransform
 from scipy.spatial import cKDTree
 
+from fusion_systems.cli.arguments import check_json_path, object_names, report
 from fusion_systems.objects import (OBJECT_NAMES, SIMULATED_OBJECT_NAMES,
                                     object_surface_points)
 from fusion_systems.vision.camera import camera_X_WC, kinect_camera_config
@@ -104,21 +103,12 @@ def main(argv=None) -> None:
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--json", default=None)
     args = parser.parse_args(argv)
-    objects = [name.strip() for name in args.objects.split(",") if name.strip()]
-    unknown = [name for name in objects if name not in OBJECT_NAMES]
-    if unknown or not objects:
-        parser.error(f"--objects must name catalogue objects {list(OBJECT_NAMES)}, "
-                     f"got {unknown or args.objects!r}")
+    objects = object_names(parser, args.objects, OBJECT_NAMES, "catalogue objects")
     if args.views < 1:
         parser.error(f"--views must be >= 1, got {args.views}")
-    if args.json and not os.path.isdir(os.path.dirname(os.path.abspath(args.json))):
-        parser.error(f"--json {args.json}: its folder does not exist")
+    check_json_path(parser, args.json)
     result = run(objects, args.views, args.seed)
-    print(table(result))
-    if args.json:
-        with open(args.json, "w") as f:
-            json.dump(result, f, indent=2)
-        print(f"wrote {args.json}")
+    report(table(result), result, args.json)
 
 
 if __name__ == "__main__":

@@ -1,8 +1,6 @@
 """benchmarks/acquired_model_fit.py: one fit on the acquired model, with and
 without each sample's own error."""
 
-import pytest
-
 from conftest import load_module
 from fusion_systems.paths import PROJECT_ROOT
 
@@ -21,11 +19,3 @@ def test_touch_takes_a_two_centimetre_start_to_millimetres_on_the_acquired_can()
         assert rows[method]["rotation_worse_rate"] <= 1 / 6
     assert "| can |" in benchmark.table(result)
 
-
-@pytest.mark.parametrize("argv", [["--objects", "mug"], ["--trials", "0"],
-                                  ["--json", "/no/such/folder/x.json"]])
-def test_bad_arguments_are_one_line_and_status_2(argv, capsys):
-    with pytest.raises(SystemExit) as exit_info:
-        benchmark.main(argv)
-    assert exit_info.value.code == 2
-    assert argv[0] in capsys.readouterr().err

@@ -1,4 +1,5 @@
-"""benchmarks/acquisition_error.py: where a one-view model is wrong."""
+"""benchmarks/acquisition_error.py: where a one-view model is wrong; and
+both model-error benchmarks' argument checks."""
 
 import pytest
 
@@ -21,10 +22,16 @@ def test_the_can_model_is_wrong_where_the_camera_did_not_look():
     assert "| can | no |" in acquisition_error.table(result)
 
 
-@pytest.mark.parametrize("argv", [["--objects", "mug"], ["--views", "0"],
-                                  ["--json", "/no/such/folder/x.json"]])
-def test_bad_arguments_are_one_line_and_status_2(argv, capsys):
+@pytest.mark.parametrize("name, argv", [
+    ("acquisition_error", ["--objects", "mug"]),
+    ("acquisition_error", ["--views", "0"]),
+    ("acquisition_error", ["--json", "/no/such/folder/x.json"]),
+    ("acquired_model_fit", ["--objects", "mug"]),
+    ("acquired_model_fit", ["--trials", "0"]),
+    ("acquired_model_fit", ["--json", "/no/such/folder/x.json"])])
+def test_bad_arguments_are_one_line_and_status_2(name, argv, capsys):
+    benchmark = load_module(PROJECT_ROOT / "benchmarks" / f"{name}.py", name)
     with pytest.raises(SystemExit) as exit_info:
-        acquisition_error.main(argv)
+        benchmark.main(argv)
     assert exit_info.value.code == 2
     assert argv[0] in capsys.readouterr().err
