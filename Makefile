@@ -67,6 +67,7 @@ results: setup
 	DRAKE_ALLOW_NETWORK=meshcat $(PY) benchmarks/vision.py --trials 16 --json $(RESULTS)/vision.json
 	DRAKE_ALLOW_NETWORK=meshcat $(PY) benchmarks/self_filter.py --scenario_name Push --json $(RESULTS)/self_filter.json
 	DRAKE_ALLOW_NETWORK=meshcat $(PY) benchmarks/tracking_profile.py --scenario_name Push --json $(RESULTS)/tracking_profile.json --out $(RESULTS)/profile_push
+	$(PY) benchmarks/touched_surface.py --json $(RESULTS)/touched_surface.json
 	$(PY) benchmarks/acquisition_error.py --json $(RESULTS)/acquisition_error.json
 	$(PY) benchmarks/acquired_model_fit.py --trials 50 --json $(RESULTS)/acquired_model_fit.json
 	DRAKE_ALLOW_NETWORK=meshcat $(PY) benchmarks/fit_trace.py --object 005_tomato_soup_can --seed 2 --json $(RESULTS)/fit_trace.json

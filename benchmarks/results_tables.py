@@ -244,6 +244,8 @@ def main(argv=None) -> int:
                      "Active touch (without / with the probe)")
     comparison_table(args.results, "sweep_objects_model_sigma",
                      "The model's own error in the fit (model_sigma 0 / 0.8 mm)")
+    benchmark_table(args.results, "touched_surface",
+                    "How far each scanned object's hull stands off its scan")
     benchmark_table(args.results, "acquisition_error", "Where a one-view model is wrong")
     benchmark_table(args.results, "acquired_model_fit",
                     "One fit on the acquired model")

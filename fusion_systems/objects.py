@@ -174,10 +174,7 @@ _YCB_SDF = """<?xml version="1.0"?>
       <collision name="{name}_collision">
         <pose>{off[0]:.6f} {off[1]:.6f} {off[2]:.6f} 0 0 0</pose>
         <geometry>
-          <mesh>
-            <uri>{mesh_uri}</uri>
-            <drake:declare_convex/>
-          </mesh>
+          <mesh><uri>{mesh_uri}</uri></mesh>
         </geometry>
         <drake:proximity_properties>
           <drake:mu_static>{mu_s}</drake:mu_static>
@@ -185,8 +182,8 @@ _YCB_SDF = """<?xml version="1.0"?>
           <drake:point_contact_stiffness>{k:g}</drake:point_contact_stiffness>
           <drake:hunt_crossley_dissipation>{d}</drake:hunt_crossley_dissipation>
           <!-- Rigid hydroelastic: compliant fingertips (hand_arm_compliant.sdf,
-               under hydroelastic_with_fallback) touch it over a patch;
-               point contact ignores it. -->
+               under hydroelastic_with_fallback) touch the scan itself over
+               a patch; point contact uses the scan's convex hull. -->
           <drake:rigid_hydroelastic/>
         </drake:proximity_properties>
       </collision>
@@ -200,8 +197,15 @@ def ycb_sdf(name: str, mesh_uri: str) -> str:
     """The SDFormat model of a scanned YCB object: one free body
     :data:`OBJECT_BODY_NAME` whose frame is O, the published mass with the
     inertia of the scan (its convex hull when the scan is open), the textured
-    scan as its visual and its convex hull as its collision geometry, with
-    the catalogue's contact parameters; the scan at ``mesh_uri``."""
+    scan as its visual and as its collision geometry, with the catalogue's
+    contact parameters; the scan at ``mesh_uri``.
+
+    Rigid hydroelastic, the scan itself is what the compliant fingertips and
+    the hydroelastic table touch, so a finger meets the surface the camera
+    sees: its convex hull (Drake's stand-in for a mesh in point contact,
+    which the `Ideal` world's point contact still uses) stood up to 8.2 mm
+    proud of the cracker box's scan and 8.8 mm of the mustard bottle's.
+    """
     mesh = object_mesh(name)
     solid = mesh if mesh.is_watertight else mesh.convex_hull
     mass = OBJECT_MASSES[name]
