@@ -5,6 +5,8 @@ to 8 mm proud of the cracker box's scanned face, so contacts the localiser
 placed within 0.5 mm of where the tips really touched lay 4-7 mm off the
 surface the camera acquired."""
 
+import functools
+
 import numpy as np
 import pytest
 import trimesh
@@ -17,15 +19,16 @@ from pydrake.systems.framework import DiagramBuilder
 
 from conftest import load_module
 from fusion_systems import objects
-from fusion_systems.paths import PROJECT_ROOT, make_parser
+from fusion_systems.paths import MODELS_DIR, PROJECT_ROOT, make_parser
 
 touched_surface = load_module(PROJECT_ROOT / "benchmarks" / "touched_surface.py",
                               "touched_surface")
+# The hand's compliant tip and the YCB models' mesh URL, from the scripts
+# that write hand_arm_compliant.sdf and the objects' SDFormat files.
+hand_arm = load_module(MODELS_DIR / "hand_arm" / "generate.py", "hand_arm_generate")
+generate_ycb = load_module(MODELS_DIR / "objects" / "generate_ycb.py", "generate_ycb")
 
-# The hand's compliant tip (models/hand_arm/hand_arm_compliant.sdf).
-TIP_RADIUS = 0.0095
-TIP_MODULUS = 593e3
-TIP_RESOLUTION = 0.0095 / 6
+TIP_RADIUS = hand_arm.TIP_RADIUS
 PRESS = 1e-3  # how far the tip's sphere reaches into the surface it aims at
 
 
@@ -38,7 +41,8 @@ def contact_surfaces(name: str, p_OS: np.ndarray):
         time_step=1e-3, contact_model="hydroelastic_with_fallback"), builder)
     make_parser(plant).AddModels(url=objects.object_sdf_url(name))
     properties = ProximityProperties()
-    AddCompliantHydroelasticProperties(TIP_RESOLUTION, TIP_MODULUS, properties)
+    AddCompliantHydroelasticProperties(hand_arm.TIP_MESH_RESOLUTION,
+                                       hand_arm.DRAGON_SKIN_30_MODULUS, properties)
     plant.RegisterCollisionGeometry(plant.world_body(), RigidTransform(p_OS),
                                     Sphere(TIP_RADIUS), "tip", properties)
     plant.Finalize()
@@ -50,6 +54,7 @@ def contact_surfaces(name: str, p_OS: np.ndarray):
         HydroelasticContactRepresentation.kPolygon)
 
 
+@functools.lru_cache(maxsize=None)
 def deepest_dent(name: str):
     """(point on the hull farthest from the scan, the hull's outward normal
     there, the scan's nearest point, their distance)."""
@@ -109,5 +114,4 @@ def test_the_shipped_models_are_the_ones_ycb_sdf_makes(name):
     # models/objects/generate_ycb.py writes them; a stale one would collide
     # differently from what this module says.
     shipped = PROJECT_ROOT / "models" / "objects" / name / f"{name}.sdf"
-    assert shipped.read_text() == objects.ycb_sdf(
-        name, f"package://fusion_systems/ycb/{name}/textured.obj")
+    assert shipped.read_text() == objects.ycb_sdf(name, generate_ycb.mesh_uri(name))

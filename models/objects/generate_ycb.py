@@ -12,11 +12,15 @@ from fusion_systems import objects
 HERE = Path(__file__).parent
 
 
+def mesh_uri(name: str) -> str:
+    """The scan's package URL, as the shipped SDFormat files name it."""
+    return f"package://fusion_systems/ycb/{name}/textured.obj"
+
+
 def write_sdf(name: str) -> Path:
     path = HERE / name / f"{name}.sdf"
     path.parent.mkdir(exist_ok=True)
-    path.write_text(objects.ycb_sdf(
-        name, f"package://fusion_systems/ycb/{name}/textured.obj"))
+    path.write_text(objects.ycb_sdf(name, mesh_uri(name)))
     return path
 
 
