@@ -257,6 +257,12 @@ def _summary(scenario: Scenario, scenario_name: str, diagram, context,
         "final_phase": phase,
         "controller_status":
             diagram.GetOutputPort("controller.status").Eval(context),
+        # Why vision did or did not recognise the object (its latest
+        # update's status) and when it first did (None: never).
+        "vision_status": diagram.GetOutputPort("vision.status").Eval(context),
+        "vision_first_estimate_s": (
+            round(float(log.time[np.argmax(log.vision_valid > 0.5)]), 3)
+            if (log.vision_valid > 0.5).any() else None),
         # The grasp last planned, chosen on the robot's model for what its
         # predicted contacts (with the table) constrain, and the directions
         # they leave free.

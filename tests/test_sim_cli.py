@@ -18,7 +18,7 @@ from fusion_systems.sweep import sweep_summary
 SUMMARY_KEYS = {"scenario", "seed", "success", "placement_error_mm",
                 "vision_error", "fused_error", "mean_contact_distance_mm",
                 "rectifier", "sim_seconds", "vision_model", "hold",
-                "hold_in_palm"}
+                "hold_in_palm", "vision_status", "vision_first_estimate_s"}
 TIMING_KEYS = {"wall_seconds", "cpu_seconds", "real_time_factor",
                "build_seconds", "rectifier_median_time_ms"}
 ERROR_KEYS = {"translation_mm", "rotation_deg", "add_mm", "add_s_mm"}
@@ -35,6 +35,9 @@ def test_run_writes_results(tmp_path, capsys):
     assert set(json.loads((out / "timing.json").read_text())) == TIMING_KEYS
     assert summary["scenario"] == "Ideal" and summary["seed"] == 2
     assert summary["sim_seconds"] == pytest.approx(0.3)
+    assert summary["vision_status"] == "ok"
+    # Recognised in the first camera frame (10 Hz).
+    assert summary["vision_first_estimate_s"] <= 0.1
     # Not grasped yet: the fused estimate is the vision estimate, which the
     # 3 cm calibration error spoils.
     assert set(summary["vision_error"]) == ERROR_KEYS
@@ -49,6 +52,19 @@ def test_run_writes_results(tmp_path, capsys):
         assert (out / name).stat().st_size > 0, name
     assert "rectifier" in (out / "diagram.dot").read_text()
     assert '"success": false' in capsys.readouterr().out
+
+
+def test_a_run_that_never_recognises_says_why(tmp_path):
+    out = tmp_path / "run"
+    # More matches than the image has features: recognition must fail.
+    assert main(["run", "--out", str(out), "--duration", "0.3",
+                 "--scenario_name", "Ideal", "--scenario_text",
+                 "{vision: {recognition: {min_matches: 100000}}}"]) == 0
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["vision_status"] == "no features"
+    assert summary["vision_first_estimate_s"] is None
+    assert summary["vision_error"] is None
+    assert summary["controller_status"] == "waiting for a valid object estimate"
 
 
 def _error_line(capsys) -> str:
