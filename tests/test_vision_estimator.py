@@ -5,7 +5,7 @@ from pydrake.math import RigidTransform, RollPitchYaw
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.sensors import ImageDepth32F, ImageRgba8U
 
-from fusion_systems.systems.vision_estimator import (NO_ESTIMATE_YET,
+from fusion_systems.systems.vision_estimator import (NO_ESTIMATE_YET, NO_IMAGE,
                                                       VisionPoseEstimator,
                                                       VisionPoseEstimatorConfig)
 from fusion_systems.vision.depth_noise import DepthNoiseConfig
@@ -87,6 +87,11 @@ def test_blank_image_gives_a_failure_status(setup):
     small = images(view.rgb[:240, :320], view.depth[:240, :320])
     context = updated(system, *small)
     assert system.GetOutputPort("status").Eval(context).startswith("image size")
+    # An empty frame (the camera gated off) says so.
+    empty = (ImageRgba8U(), ImageDepth32F())
+    context = updated(system, *empty)
+    assert system.GetOutputPort("status").Eval(context) == NO_IMAGE
+    assert system.GetOutputPort("valid").Eval(context)[0] == 0.0
 
 
 def test_bad_construction(setup):

@@ -24,6 +24,8 @@ from fusion_systems.vision.uncertainty import calibration_covariance, fuse_poses
 __all__ = ["VisionPoseEstimator", "VisionPoseEstimatorConfig"]
 
 NO_ESTIMATE_YET = "no estimate yet"
+# What an empty (0 x 0) frame gives: a camera gated off (``CameraGate``).
+NO_IMAGE = "no image (camera off)"
 
 
 def _suffix(camera: int) -> str:
@@ -75,7 +77,7 @@ class VisionPoseEstimator(LeafSystem):
     ``status`` (str) is "ok", "recognised by geometry (few features)" (a
     pose from few feature matches confirmed by the depth image), or why the
     latest update failed (too few matches, e.g. when the fingers occlude the
-    object, bad images, ...);
+    object, bad images, ``NO_IMAGE`` for an empty frame, ...);
     ``covariance`` (a 6x6 numpy array) is the covariance of the error
     xi = [w; v] of the last successful ``X_WO``, defined by X_WO_true =
     X_WO * RigidTransform(RotationMatrix(w), v) (object frame, rad and m):
@@ -215,6 +217,8 @@ class VisionPoseEstimator(LeafSystem):
             return RecognitionResult(status="images not connected")
         color = color_input.Eval(context)
         depth = depth_input.Eval(context)
+        if color.size() == 0 or depth.size() == 0:
+            return RecognitionResult(status=NO_IMAGE)
         if (color.width(), color.height()) != (w, h) or (
                 depth.width(), depth.height()) != (w, h):
             return RecognitionResult(
