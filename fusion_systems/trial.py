@@ -232,6 +232,7 @@ def _summary(scenario: Scenario, scenario_name: str, diagram, context,
     memory = handles.controller.memory(
         handles.controller.GetMyContextFromRoot(context))
     translation_m, rotation_rad = scenario.sample_calibration_error()
+    recognised = np.flatnonzero(log.vision_valid > 0.5)
     return {
         "scenario": scenario_name,
         "seed": scenario.random_seed,
@@ -260,9 +261,8 @@ def _summary(scenario: Scenario, scenario_name: str, diagram, context,
         # Why vision did or did not recognise the object (its latest
         # update's status) and when it first did (None: never).
         "vision_status": diagram.GetOutputPort("vision.status").Eval(context),
-        "vision_first_estimate_s": (
-            round(float(log.time[np.argmax(log.vision_valid > 0.5)]), 3)
-            if (log.vision_valid > 0.5).any() else None),
+        "vision_first_estimate_s": (round(float(log.time[recognised[0]]), 3)
+                                    if len(recognised) else None),
         # The grasp last planned, chosen on the robot's model for what its
         # predicted contacts (with the table) constrain, and the directions
         # they leave free.
