@@ -53,6 +53,9 @@ def object_errors(name: str, views: int = 1, seed: int = 0) -> dict:
     _, nearest = cKDTree(truth_O).query(model.points_O)
     distances = np.abs(np.sum((model.points_O - truth_O[nearest])
                               * truth_normals_O[nearest], axis=1))
+    # The angle between each sample's normal and the true surface's there.
+    normal_errors = np.degrees(np.arccos(np.clip(np.sum(
+        model.normals_O * truth_normals_O[nearest], axis=1), -1.0, 1.0)))
     sigmas = model.sigmas_O
     seen = sigmas < AcquisitionConfig().unseen_sigma_m
 
@@ -68,29 +71,41 @@ def object_errors(name: str, views: int = 1, seed: int = 0) -> dict:
         "unseen_median_mm": round(1e3 * float(np.median(distances[~seen])), 3),
         "seen_median_sigma_mm": round(1e3 * float(np.median(sigmas[seen])), 3),
         "seen_rms_z": round(rms(distances[seen] / sigmas[seen]), 3),
+        "normal_rms_deg": round(rms(normal_errors), 2),
+        "seen_normal_rms_deg": round(rms(normal_errors[seen]), 2),
+        "unseen_normal_rms_deg": round(rms(normal_errors[~seen]), 2),
     }
 
 
 def run(objects: list[str], views: int = 1, seed: int = 0) -> dict:
     rows = {name: object_errors(name, views, seed) for name in objects}
-    held_out = [r["unseen_rms_mm"] for r in rows.values() if r["held_out"]]
+    held_out = [r for r in rows.values() if r["held_out"]]
+
+    def held_out_median(key):
+        return (round(float(np.median([r[key] for r in held_out])), 3)
+                if held_out else None)
+
     return {"views": views, "seed": seed, "objects": rows,
-            "held_out_unseen_rms_median_mm": (round(float(np.median(held_out)), 3)
-                                              if held_out else None),
+            "held_out_unseen_rms_median_mm": held_out_median("unseen_rms_mm"),
+            "held_out_normal_rms_median_deg": held_out_median("normal_rms_deg"),
             "unseen_sigma_mm_in_use": 1e3 * AcquisitionConfig().unseen_sigma_m}
 
 
 def table(result: dict) -> str:
     lines = ["| object | held out | seen share | seen RMS (mm) | seen sigma (mm) "
-             "| seen RMS / sigma | unseen RMS (mm) | unseen median (mm) |",
-             "|---|---|---|---|---|---|---|---|"]
+             "| seen RMS / sigma | unseen RMS (mm) | unseen median (mm) "
+             "| normal RMS, all / seen / unseen (deg) |",
+             "|---|---|---|---|---|---|---|---|---|"]
     for name, r in result["objects"].items():
         lines.append(f"| {name} | {'yes' if r['held_out'] else 'no'} | "
                      f"{r['seen_fraction']:.2f} | {r['seen_rms_mm']:.2f} | "
                      f"{r['seen_median_sigma_mm']:.2f} | {r['seen_rms_z']:.2f} | "
-                     f"{r['unseen_rms_mm']:.2f} | {r['unseen_median_mm']:.2f} |")
+                     f"{r['unseen_rms_mm']:.2f} | {r['unseen_median_mm']:.2f} | "
+                     f"{r['normal_rms_deg']:.1f} / {r['seen_normal_rms_deg']:.1f} / "
+                     f"{r['unseen_normal_rms_deg']:.1f} |")
     lines.append(f"\nheld-out objects' median unseen RMS: "
-                 f"{result['held_out_unseen_rms_median_mm']} mm; "
+                 f"{result['held_out_unseen_rms_median_mm']} mm; their median "
+                 f"normal RMS: {result['held_out_normal_rms_median_deg']} deg; "
                  f"unseen_sigma_m in use: {result['unseen_sigma_mm_in_use']:.2f} mm")
     return "\n".join(lines)
 

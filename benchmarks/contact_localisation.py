@@ -409,11 +409,12 @@ class GraspRun:
         return {i: v for i, v in pairs.items() if i not in other}
 
     def localised(self, label: str):
-        """(p_WC, p_PC, valid) of the ``label`` chain's localiser."""
+        """(p_WC, p_PC, n_PC, valid) of the ``label`` chain's localiser."""
         localiser = self.chains[label].localiser
         ctx = localiser.GetMyContextFromRoot(self.context)
         return (np.reshape(localiser.get_p_WC_output_port().Eval(ctx), (-1, 3)),
                 np.reshape(localiser.get_p_PC_output_port().Eval(ctx), (-1, 3)),
+                np.reshape(localiser.get_n_PC_output_port().Eval(ctx), (-1, 3)),
                 np.asarray(localiser.get_valid_output_port().Eval(ctx)) > 0.5)
 
 
@@ -432,12 +433,19 @@ def _sample_records(run: GraspRun) -> list[dict]:
     for i, (p_WC, f_W) in truth.items():
         record = {"finger": hand.FINGER_NAMES[i], "force_N": float(np.linalg.norm(f_W))}
         p_PC = X_PW @ p_WC
-        for label, (p_W, p_P, valid) in sensed.items():
+        # The true contact normal, out of the tip into the object: on a
+        # sphere, from its centre through the contact (the patch's centroid
+        # lies on the object, so this is the object's normal there too).
+        n_PC = X_PW.rotation() @ (p_WC - X_WS[i] @ np.array(hand.TIP_CENTER_S))
+        n_PC /= np.linalg.norm(n_PC)
+        for label, (p_W, p_P, n_P, valid) in sensed.items():
             record[f"{label}_valid"] = bool(valid[i])
             record[f"{label}_error_mm"] = (float(np.linalg.norm(p_P[i] - p_PC) * 1e3)
                                            if valid[i] else None)
             record[f"{label}_error_W_mm"] = (float(np.linalg.norm(p_W[i] - p_WC) * 1e3)
                                              if valid[i] else None)
+            record[f"{label}_normal_error_deg"] = (float(np.degrees(np.arccos(
+                np.clip(n_P[i] @ n_PC, -1.0, 1.0)))) if valid[i] else None)
         record["force_error_N"] = float(np.linalg.norm(X_WS[i].rotation() @ f_S[i] - f_W))
         records.append(record)
     return records
@@ -513,10 +521,13 @@ def summarise(records: list[dict], label: str, *, min_force: float) -> dict:
     kept = [r for r in records if r["force_N"] >= min_force and r[f"{label}_valid"]]
     missed = sum(1 for r in records if r["force_N"] >= min_force and not r[f"{label}_valid"])
     if not kept:
-        return {"rms_error_mm": None, "max_error_mm": None, "contacts": 0, "missed": missed}
+        return {"rms_error_mm": None, "rms_normal_error_deg": None, "max_error_mm": None,
+                "contacts": 0, "missed": missed}
     errors = np.array([r[f"{label}_error_mm"] for r in kept])
     errors_W = np.array([r[f"{label}_error_W_mm"] for r in kept])
+    normal_errors = np.array([r[f"{label}_normal_error_deg"] for r in kept])
     return {"rms_error_mm": float(np.sqrt(np.mean(errors**2))),
+            "rms_normal_error_deg": float(np.sqrt(np.mean(normal_errors**2))),
             "max_error_mm": float(errors.max()),
             "median_error_mm": float(np.median(errors)),
             "rms_error_W_mm": float(np.sqrt(np.mean(errors_W**2))),

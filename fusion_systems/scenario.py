@@ -188,6 +188,13 @@ class RectifierConfig:
     # them (an acquired one). False: the samples are taken as the surface.
     model_errors: bool = False
 
+    # Weigh the contact-normal term by the acquired model's own normal error
+    # as well (AcquisitionConfig.normal_sigma_deg, measured on objects the
+    # sweeps do not simulate), in every fit of the rectifier and the
+    # tracking filter; needs a camera-acquired model. False: the model's
+    # normals are taken as the surface's.
+    model_normal_errors: bool = False
+
     # rectify_pose's options; the fingers not in contact are obstacles the
     # size of the fingertips.
     options: RectifierOptions = dataclasses.field(

@@ -56,6 +56,7 @@ from fusion_systems.grasping.poses import shape_of_points
 from fusion_systems.model_store.database import ModelDatabase
 from fusion_systems.model_store.record import ObjectModel
 from fusion_systems.paths import make_parser
+from fusion_systems.pose_fitting import RectifierOptions
 from fusion_systems.scenario import Scenario, model_directives
 from fusion_systems.systems.camera_gate import CameraGate
 from fusion_systems.systems.contact_localiser import ContactLocaliser
@@ -77,6 +78,7 @@ from fusion_systems.vision.calibration import (CalibrationResult,
                                                calibrate_camera,
                                                inject_calibration_error)
 from fusion_systems.vision.camera import CameraIntrinsics, camera_X_WC
+from fusion_systems.vision.config import AcquisitionConfig
 from fusion_systems.vision.reference_model import build_reference_model
 from fusion_systems.vision.simulated_acquisition import (
     acquire_object, acquisition_camera_poses)
@@ -394,6 +396,23 @@ def _AddVision(builder, hardware, scenario, controller, model, X_WC_believed,
     return vision
 
 
+def _rectifier_options(scenario: Scenario, model: ObjectModel
+                      ) -> RectifierOptions:
+    """The scenario's rectifier options, with the acquired model's normal
+    error when ``rectifier.model_normal_errors`` asks for it."""
+    for switch in ("model_errors", "model_normal_errors"):
+        if getattr(scenario.rectifier, switch) and model.sigmas_O is None:
+            raise ValueError(
+                f"rectifier.{switch} needs a model that carries its own "
+                f"errors (an acquired one); the {scenario.vision.model.source} "
+                f"model {model.name!r} has none")
+    if not scenario.rectifier.model_normal_errors:
+        return scenario.rectifier.options
+    return dataclasses.replace(
+        scenario.rectifier.options, model_normal_sigma=math.radians(
+            AcquisitionConfig().normal_sigma_deg))
+
+
 def _AddTouch(builder, hardware, scenario, model, kinematics):
     """The robot's touch chain: the raw F/T readings compensated with its
     tip model and tared, localised through its kinematic model of the
@@ -418,16 +437,12 @@ def _AddTouch(builder, hardware, scenario, model, kinematics):
                     localiser.get_wrenches_input_port())
     builder.Connect(hardware.GetOutputPort("hand_arm.measured_state"),
                     localiser.get_measured_state_input_port())
-    if scenario.rectifier.model_errors and model.sigmas_O is None:
-        raise ValueError(
-            "rectifier.model_errors needs a model that carries each sample's "
-            f"own error (an acquired one); the {scenario.vision.model.source} "
-            f"model {model.name!r} has none")
     rectifier = builder.AddNamedSystem("rectifier", PoseRectifier(
         model_points_O=model.points_O, model_normals_O=model.normals_O,
         model_sigmas_O=model.sigmas_O if scenario.rectifier.model_errors else None,
         num_fingers=len(hand.FINGER_NAMES), period=period,
-        method=scenario.rectifier.method, options=scenario.rectifier.options,
+        method=scenario.rectifier.method,
+        options=_rectifier_options(scenario, model),
         enabled=scenario.rectifier.enabled,
         support_z_W=(scenario.rectifier.support_z_W
                      if scenario.rectifier.support_plane else None),
@@ -671,7 +686,7 @@ def _AddFilter(builder, hardware, scenario, localiser, compensator,
         calibration_sigma=(scenario.vision.calibration_sigma_rad,
                            scenario.vision.calibration_sigma_m),
         period=1.0 / scenario.rates.tactile_hz,
-        rectifier_options=scenario.rectifier.options,
+        rectifier_options=_rectifier_options(scenario, model),
         support_z_W=(scenario.rectifier.support_z_W
                      if scenario.rectifier.support_plane else None),
         use_contacts=use_contacts))

@@ -235,7 +235,8 @@ class _Problem:
             sigma2 = options.contact_sigma**2
             state.factor = (sigma2 / (sigma2 + options.model_sigma**2 + rows[:, 46])).tolist()
             normal_sigma2 = sigma2 / options.normal_weight**2 if options.normal_weight else 1.0
-            state.normal_factor = np.sqrt(normal_sigma2 / (normal_sigma2 + rows[:, 47]))
+            state.normal_factor = np.sqrt(normal_sigma2 / (
+                normal_sigma2 + options.model_normal_sigma**2 + rows[:, 47]))
         elif options.prior_weight > 0:
             # The contacts' motion since the start, [L w, v] (w the rotation
             # vector of R R_init^T, v = t - R R_init^T t_init).
@@ -245,6 +246,12 @@ class _Problem:
             state.prior = np.concatenate([(index.radius * aa.angle()) * aa.axis(),
                                           t - dR @ self.t_init])
             state.extra_cost += 0.5 * options.prior_weight * float(state.prior @ state.prior)
+        if state.normal_factor is None and self.n_PC is not None and options.model_normal_sigma:
+            # Without a prior the model's normal error still weighs the
+            # normal term down against the contacts' distances.
+            normal_sigma2 = options.contact_sigma**2 / options.normal_weight**2
+            state.normal_factor = np.full(len(p), np.sqrt(normal_sigma2 / (
+                normal_sigma2 + options.model_normal_sigma**2)))
         if self.n_PC is not None:
             # Each sample's normal map takes [p, 1] to the surface normal at
             # p, m + S (p - s); a far contact keeps its sample's normal (the

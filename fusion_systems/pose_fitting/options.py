@@ -11,7 +11,7 @@ ROBUST_LOSSES = ["cauchy", "huber", "none"]
 _POSITIVE = ["tolerance", "initial_region_radius", "finite_difference_step",
              "initial_lambda", "robust_scale", "unobservable_threshold",
              "step_tolerance", "posterior_step_tolerance", "residual_tolerance", "contact_sigma"]
-_NON_NEGATIVE = ["model_sigma", "normal_weight", "obstacle_radius", "obstacle_weight",
+_NON_NEGATIVE = ["model_sigma", "model_normal_sigma", "normal_weight", "obstacle_radius", "obstacle_weight",
                  "prior_weight", "hypothesis_chi2_quantile"]
 _POSITIVE_INTEGERS = ["max_iterations", "min_region_points", "hypotheses"]
 
@@ -65,6 +65,15 @@ class RectifierOptions:
     # for a Kinect-built model at 1 m (Khoshelham & Elberink 2012). Zero: the
     # samples are of the true surface (a CAD model, or the simulator's mesh).
     model_sigma: float = 0.0
+    # "fast": the model's own normal error (rad, RMS angle to the true
+    # surface's normal), added to the contact-normal term's variance beside
+    # the sensor's (contact_sigma / normal_weight: 1.5 deg, where the
+    # realistic sensing chain's normals are 1.4 deg RMS,
+    # `benchmarks/contact_localisation.py`). A model acquired by a camera
+    # has normals some 10-60 deg off (`benchmarks/acquisition_error.py`,
+    # AcquisitionConfig.normal_sigma_deg); zero: the normals are the true
+    # surface's (a CAD model, or the simulator's mesh).
+    model_normal_sigma: float = 0.0
     # An eigenvalue of the scaled Gauss-Newton matrix of the contacts below
     # this fraction of the largest marks an unobservable direction.
     unobservable_threshold: float = 1e-4

@@ -307,6 +307,12 @@ class AcquisitionConfig:
     # can 1.6 mm, the tuna can 1.8 mm, the drill 5.2 mm, median 1.84; first
     # measured point-to-point, median 1.86, which set this value).
     unseen_sigma_m: float = 1.9e-3
+    # The RMS angle between the model's normals and the true surface's, seen
+    # and unseen samples together, measured as unseen_sigma_m was, on the
+    # objects the sweeps do not simulate (`benchmarks/acquisition_error.py`:
+    # the master chef can 17.2, the tuna can 21.3, the drill 36.9 deg,
+    # median 21.3): the normals of noisy voxels and of the extrusion's guess.
+    normal_sigma_deg: float = 21.3
 
     def __post_init__(self):
         if self.median_filter_px not in (0, 1, 3, 5):
@@ -315,7 +321,8 @@ class AcquisitionConfig:
         _positive(self, "voxel_size_m", "plane_distance_m", "cluster_eps_m",
                   "max_height_m", "depth_agreement_m", "plane_iterations",
                   "registration_threshold_m")
-        _non_negative(self, "depth_sigma_coefficient", "unseen_sigma_m")
+        _non_negative(self, "depth_sigma_coefficient", "unseen_sigma_m",
+                      "normal_sigma_deg")
         if self.seed_px is not None and len(self.seed_px) != 2:
             raise ValueError("AcquisitionConfig.seed_px must be [u, v] or "
                              f"None, got {self.seed_px!r}")
