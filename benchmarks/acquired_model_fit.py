@@ -16,6 +16,18 @@ Per object and method: median translation and rotation error of the fit,
 and the share of trials whose rotation error is worse than the start's
 by more than 1 degree.
 
+Methods: ``exact_samples`` and ``model_errors`` fit the contacts alone (no
+contact normals), without and with each sample's own error. ``normals``
+adds the contact normals the station's sensing chain gives (the true
+surface normal there, off by the chain's 1.4 degrees RMS,
+``benchmarks/contact_localisation.py``) with the model's normals taken as
+the surface's (``normal_weight`` 0.01: the station's default);
+``normals_model_normal_errors`` the same with the acquired model's normal
+error (``rectifier.model_normal_errors``: ``RectifierOptions
+.model_normal_sigma`` = ``AcquisitionConfig.normal_sigma_deg``);
+``normals_both_model_errors`` with each sample's own error as well (both
+switches on).
+
 Usage:
     python benchmarks/acquired_model_fit.py [--objects A,B,...]
         [--trials N] [--seed S] [--json PATH]
@@ -29,15 +41,27 @@ from pydrake.math import RigidTransform
 
 from fusion_systems.cli.arguments import check_json_path, object_names, report
 from fusion_systems.objects import SIMULATED_OBJECT_NAMES, object_surface_points
-from fusion_systems.pose_fitting import error_transform, pose_error, rectify_pose
+from scipy.spatial import cKDTree
+
+from fusion_systems.pose_fitting import (RectifierOptions, error_transform, pose_error,
+                                         rectify_pose)
 from fusion_systems.vision.camera import camera_X_WC, kinect_camera_config
+from fusion_systems.vision.config import AcquisitionConfig
 from fusion_systems.vision.simulated_acquisition import acquire_object
 
 CONTACT_SIGMA_M = 2.7e-4
 # [w; v] in O, whose z is the table's normal.
 PRIOR = np.diag(np.square([math.radians(0.5), math.radians(0.5), math.radians(2.0),
                            0.02, 0.02, 5e-4]))
-METHODS = ("exact_samples", "model_errors")
+# The realistic sensing chain's contact normals: 1.4 deg RMS in all
+# (`benchmarks/contact_localisation.py`, the pad model with every error
+# source), drawn as two tangent components.
+CONTACT_NORMAL_SIGMA_RAD = math.radians(1.4) / math.sqrt(2.0)
+# (uses contact normals, the model's own position errors, its normal error)
+METHODS = {"exact_samples": (False, False, False), "model_errors": (False, True, False),
+           "normals": (True, False, False),
+           "normals_model_normal_errors": (True, False, True),
+           "normals_both_model_errors": (True, True, True)}
 
 
 def grasp_contacts_O(truth_O: np.ndarray, rng) -> np.ndarray:
@@ -61,19 +85,34 @@ def object_rows(name: str, trials: int, seed: int) -> dict:
     X_WC = camera_X_WC(kinect_camera_config())
     model, _ = acquire_object(name, X_WC_believed=[X_WC], seed=seed)
     X_OB = RigidTransform(np.array(model.metadata["X_BO"])).inverse()
-    truth_O = X_OB.multiply(object_surface_points(name, 200_000)[0].T).T
+    truth_B, truth_normals_B = object_surface_points(name, 200_000)
+    truth_O = X_OB.multiply(truth_B.T).T
+    truth_normals_O = truth_normals_B @ X_OB.rotation().matrix().T
+    nearest = cKDTree(truth_O)
     rng = np.random.default_rng([seed, SIMULATED_OBJECT_NAMES.index(name)])
+    # The normals' noise has its own stream: the other methods' draws are
+    # those they had before the normals were added.
+    normal_rng = np.random.default_rng([seed, SIMULATED_OBJECT_NAMES.index(name), 1])
+    options = {with_sigma: RectifierOptions(model_normal_sigma=math.radians(
+        AcquisitionConfig().normal_sigma_deg) if with_sigma else 0.0)
+        for with_sigma in (False, True)}
     errors = {method: [] for method in METHODS}
     start_rotation = []
     for _ in range(trials):
         p_OC = grasp_contacts_O(truth_O, rng)
+        # Out of the tip into the object: against the surface's normal.
+        n_OC = -truth_normals_O[nearest.query(p_OC)[1]] + normal_rng.normal(
+            0.0, CONTACT_NORMAL_SIGMA_RAD, p_OC.shape)
+        n_OC /= np.linalg.norm(n_OC, axis=1)[:, None]
         p_OC = p_OC + rng.normal(0.0, CONTACT_SIGMA_M, p_OC.shape)
         X_init = error_transform(rng.multivariate_normal(np.zeros(6), PRIOR))
         start_rotation.append(np.linalg.norm(pose_error(RigidTransform(), X_init)[:3]))
-        for method in METHODS:
+        for method, (normals, own_errors, normal_sigma) in METHODS.items():
             fit = rectify_pose(model.points_O, p_OC, X_init, normals_O=model.normals_O,
+                               n_PC=n_OC if normals else None,
+                               options=options[normal_sigma] if normals else None,
                                prior_covariance=PRIOR, model_sigmas_O=(
-                                   model.sigmas_O if method == "model_errors" else None))
+                                   model.sigmas_O if own_errors else None))
             xi = pose_error(RigidTransform(), fit.X_PO)
             errors[method].append((np.linalg.norm(xi[:3]), np.linalg.norm(xi[3:])))
     start = np.degrees(start_rotation)
@@ -94,16 +133,16 @@ def run(objects: list[str], trials: int, seed: int) -> dict:
 
 
 def table(result: dict) -> str:
-    lines = ["| object | translation (mm), exact samples / own errors | "
-             "rotation (deg), exact samples / own errors | rotation worse than "
-             "the start's by > 1° | start rotation (deg) |", "|---|---|---|---|---|"]
+    names = " / ".join(METHODS)
+    lines = [f"| object | translation (mm), {names} | rotation (deg), {names} | "
+             "rotation worse than the start's by > 1° | start rotation (deg) |",
+             "|---|---|---|---|---|"]
     for name, r in result["objects"].items():
-        a, b = r["exact_samples"], r["model_errors"]
-        lines.append(f"| {name} | {a['median_translation_mm']:.2f} / "
-                     f"{b['median_translation_mm']:.2f} | {a['median_rotation_deg']:.2f} / "
-                     f"{b['median_rotation_deg']:.2f} | "
-                     f"{100 * a['rotation_worse_rate']:.0f} % / "
-                     f"{100 * b['rotation_worse_rate']:.0f} % | "
+        def cells(key, fmt):
+            return " / ".join(fmt(r[method][key]) for method in METHODS)
+        lines.append(f"| {name} | {cells('median_translation_mm', '{:.2f}'.format)} | "
+                     f"{cells('median_rotation_deg', '{:.2f}'.format)} | "
+                     f"{cells('rotation_worse_rate', lambda x: f'{100 * x:.0f} %')} | "
                      f"{r['start']['median_rotation_deg']:.2f} |")
     return "\n".join(lines)
 

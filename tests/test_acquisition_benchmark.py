@@ -3,8 +3,11 @@ both model-error benchmarks' argument checks."""
 
 import pytest
 
-from conftest import load_module
+from conftest import load_module, needs_shared_data
 from fusion_systems.paths import PROJECT_ROOT
+from fusion_systems.vision.config import AcquisitionConfig
+
+HELD_OUT = ("002_master_chef_can", "007_tuna_fish_can", "035_power_drill")
 
 acquisition_error = load_module(PROJECT_ROOT / "benchmarks" / "acquisition_error.py",
                                 "acquisition_error")
@@ -19,7 +22,21 @@ def test_the_can_model_is_wrong_where_the_camera_did_not_look():
     assert row["seen_rms_mm"] < 0.8 * row["unseen_rms_mm"]
     assert 0.7 < row["seen_rms_z"] < 1.5
     assert 0.2 < row["seen_fraction"] < 0.45
+    # Its normals are far from the true surface's (10.9 deg RMS measured),
+    # seen or not: what rectifier.model_normal_errors weighs the contact
+    # normals by (AcquisitionConfig.normal_sigma_deg, 21.3 deg on the
+    # objects the sweeps do not simulate), not the sensor's 1.4 deg.
+    assert 5.0 < row["seen_normal_rms_deg"] and 5.0 < row["unseen_normal_rms_deg"]
     assert "| can | no |" in acquisition_error.table(result)
+
+
+@needs_shared_data
+def test_the_normal_error_in_use_is_the_held_out_objects_measured_one():
+    result = acquisition_error.run(list(HELD_OUT))
+    assert result["held_out_normal_rms_median_deg"] == pytest.approx(
+        AcquisitionConfig().normal_sigma_deg, abs=0.1)
+    assert result["held_out_unseen_rms_median_mm"] == pytest.approx(
+        1e3 * AcquisitionConfig().unseen_sigma_m, abs=0.1)
 
 
 @pytest.mark.parametrize("name, argv", [

@@ -246,3 +246,35 @@ def test_a_contact_where_the_model_was_never_seen_misleads_the_fit_less(can):
         model_index(can[0], can[1], sigmas[:-1])
     with pytest.raises(ValueError, match="sigmas_O"):
         model_index(can[0], can[1], -sigmas)
+
+
+def test_model_normal_error_keeps_wrong_normals_from_turning_the_fit(can):
+    """A camera-built model's normals are off by some 20 degrees (here: the
+    can's side normals snapped to a 12-sided prism's faces). Taken as the
+    surface's, the measured contact normals turn the can about its axis,
+    which its side contacts cannot see, away from a correct prior; with
+    the model's normal error in the normal term's variance the fit stays
+    within a degree of it."""
+    points, normals = can
+    facet = np.radians(30.0)
+    azimuth = np.arctan2(points[:, 1], points[:, 0]) - np.radians(10.0)
+    snapped = np.round(azimuth / facet) * facet + np.radians(10.0)
+    faceted = normals.copy()
+    side = np.abs(normals[:, 2]) < 0.5
+    faceted[side] = np.c_[np.cos(snapped), np.sin(snapped), np.zeros(len(points))][side]
+    p_PC = X_PO_TRUE.multiply(can_contacts().T).T
+    # Into the can, as the sensor measures them (here exactly).
+    n_PC = -(X_PO_TRUE.rotation().matrix()
+             @ np.c_[np.cos(AZIMUTHS), np.sin(AZIMUTHS), np.zeros(4)].T).T
+    vision = np.diag([np.radians(2.0)**2] * 3 + [0.01**2] * 3)
+
+    def axial_turn_deg(model_normal_sigma):
+        fit = rectify_pose(points, p_PC, X_PO_TRUE, normals_O=faceted, n_PC=n_PC,
+                           prior_covariance=vision, options=RectifierOptions(
+                               model_normal_sigma=model_normal_sigma))
+        return abs(np.degrees(pose_error(X_PO_TRUE, fit.X_PO)[2]))
+
+    assert axial_turn_deg(0.0) > 3.0
+    assert axial_turn_deg(np.radians(21.3)) < 1.0
+    with pytest.raises(ValueError, match="model_normal_sigma"):
+        RectifierOptions(model_normal_sigma=-0.1)

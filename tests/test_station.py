@@ -165,10 +165,32 @@ def test_acquired_model_is_what_the_estimators_use():
     assert 5.0 < error["translation_mm"] < 60.0, error
 
 
-def test_model_errors_need_a_model_that_carries_them():
-    """rectifier.model_errors weighs the contacts by the acquired model's
-    per-sample errors; the reference-view oracle has none, and says so."""
+@pytest.mark.parametrize("switch", ["model_errors", "model_normal_errors"])
+def test_model_errors_need_a_model_that_carries_them(switch):
+    """rectifier.model_errors and model_normal_errors weigh the contacts by
+    the acquired model's own errors; the reference-view oracle has none,
+    and says so."""
     scenario = load_scenario(scenario_name="Ideal",
-                             scenario_text="{rectifier: {model_errors: true}}")
-    with pytest.raises(ValueError, match="model_errors.*reference_views"):
+                             scenario_text=f"{{rectifier: {{{switch}: true}}}}")
+    with pytest.raises(ValueError, match=f"{switch}.*reference_views"):
         MakeFusionStation(scenario)
+
+
+def test_model_normal_errors_give_the_fits_the_acquisitions_normal_error():
+    """With the switch, the rectifier's (and the tracking filter's) options
+    carry the acquisition's measured normal error; without it, the
+    scenario's options as they are."""
+    from types import SimpleNamespace
+
+    from fusion_systems.station import _rectifier_options
+    from fusion_systems.vision.config import AcquisitionConfig
+
+    acquired = SimpleNamespace(name="can", sigmas_O=np.full(3, 1e-3))
+    scenario = load_scenario(scenario_name="Default")
+    assert _rectifier_options(scenario, acquired) is scenario.rectifier.options
+    scenario = load_scenario(scenario_name="Default",
+                             scenario_text="{rectifier: {model_normal_errors: true}}")
+    options = _rectifier_options(scenario, acquired)
+    assert options.model_normal_sigma == pytest.approx(
+        np.radians(AcquisitionConfig().normal_sigma_deg))
+    assert options.normal_weight == scenario.rectifier.options.normal_weight
