@@ -19,7 +19,7 @@ by more than 1 degree.
 Methods: ``exact_samples`` and ``model_errors`` fit the contacts alone (no
 contact normals), without and with each sample's own error. ``normals``
 adds the contact normals the station's sensing chain gives (the true
-surface normal there, off by the chain's 1.4 degrees RMS,
+surface normal there, off by the chain's 2.4 degrees RMS,
 ``benchmarks/contact_localisation.py``) with the model's normals taken as
 the surface's (``normal_weight`` 0.01: the station's default);
 ``normals_model_normal_errors`` the same with the acquired model's normal
@@ -53,10 +53,10 @@ CONTACT_SIGMA_M = 2.7e-4
 # [w; v] in O, whose z is the table's normal.
 PRIOR = np.diag(np.square([math.radians(0.5), math.radians(0.5), math.radians(2.0),
                            0.02, 0.02, 5e-4]))
-# The realistic sensing chain's contact normals: 1.4 deg RMS in all
+# The realistic sensing chain's contact normals: 2.4 deg RMS in all
 # (`benchmarks/contact_localisation.py`, the pad model with every error
 # source), drawn as two tangent components.
-CONTACT_NORMAL_SIGMA_RAD = math.radians(1.4) / math.sqrt(2.0)
+CONTACT_NORMAL_SIGMA_RAD = math.radians(2.4) / math.sqrt(2.0)
 # (uses contact normals, the model's own position errors, its normal error)
 METHODS = {"exact_samples": (False, False, False), "model_errors": (False, True, False),
            "normals": (True, False, False),

@@ -19,7 +19,7 @@ def test_touch_takes_a_two_centimetre_start_to_millimetres_on_the_acquired_can()
         assert rows[method]["rotation_worse_rate"] <= 1 / 6
     # The contact normals against the model's own, taken as the surface's
     # (some 11 degrees off on the acquired can): they turn the can about its
-    # axis, which the side contacts cannot see (5.2 against 1.7 degrees in
+    # axis, which the side contacts cannot see (5.3 against 1.8 degrees in
     # these six trials); weighed by the model's normal error they do not.
     assert (rows["normals"]["median_rotation_deg"]
             > rows["normals_model_normal_errors"]["median_rotation_deg"] + 1.0)

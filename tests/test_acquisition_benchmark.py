@@ -25,7 +25,7 @@ def test_the_can_model_is_wrong_where_the_camera_did_not_look():
     # Its normals are far from the true surface's (10.9 deg RMS measured),
     # seen or not: what rectifier.model_normal_errors weighs the contact
     # normals by (AcquisitionConfig.normal_sigma_deg, 21.3 deg on the
-    # objects the sweeps do not simulate), not the sensor's 1.4 deg.
+    # objects the sweeps do not simulate), not the sensor's 2.4 deg.
     assert 5.0 < row["seen_normal_rms_deg"] and 5.0 < row["unseen_normal_rms_deg"]
     assert "| can | no |" in acquisition_error.table(result)
 

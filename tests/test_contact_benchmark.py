@@ -33,6 +33,11 @@ def test_tiny_benchmark_localises_the_can_grasp(tmp_path, monkeypatch):
     # Everything together is worse than the sensor's noise alone.
     assert conditions["all"]["rms_error_mm"] > 2 * conditions["nano17"]["rms_error_mm"]
     assert summary["paper_rms_error_mm"] == 0.266
+    # The normals: exact on the ideal chain, a few degrees off where the
+    # calibration matrix is wrong (2.3 deg RMS over the full benchmark).
+    assert conditions["ideal"]["rms_normal_error_deg"] < 0.5
+    assert (conditions["ft_calibration"]["rms_normal_error_deg"]
+            > 3 * conditions["nano17"]["rms_normal_error_deg"])
     assert summary["max_force_error_N"] < 1e-3
     # Compliant tips: the weld reaction is the patch's resultant, and the
     # undeformed-sphere localisation is off by the pad's compression.

@@ -68,7 +68,7 @@ class RectifierOptions:
     # "fast": the model's own normal error (rad, RMS angle to the true
     # surface's normal), added to the contact-normal term's variance beside
     # the sensor's (contact_sigma / normal_weight: 1.5 deg, where the
-    # realistic sensing chain's normals are 1.4 deg RMS,
+    # realistic sensing chain's normals are 2.4 deg RMS,
     # `benchmarks/contact_localisation.py`). A model acquired by a camera
     # has normals some 10-60 deg off (`benchmarks/acquisition_error.py`,
     # AcquisitionConfig.normal_sigma_deg); zero: the normals are the true
