@@ -248,13 +248,15 @@ def test_a_contact_where_the_model_was_never_seen_misleads_the_fit_less(can):
         model_index(can[0], can[1], -sigmas)
 
 
-def test_model_normal_error_keeps_wrong_normals_from_turning_the_fit(can):
+@pytest.mark.parametrize("with_prior", [True, False])
+def test_model_normal_error_keeps_wrong_normals_from_turning_the_fit(can, with_prior):
     """A camera-built model's normals are off by some 20 degrees (here: the
     can's side normals snapped to a 12-sided prism's faces). Taken as the
     surface's, the measured contact normals turn the can about its axis,
-    which its side contacts cannot see, away from a correct prior; with
-    the model's normal error in the normal term's variance the fit stays
-    within a degree of it."""
+    which its side contacts cannot see, away from a correct start (and
+    prior); with the model's normal error in the normal term's variance
+    the fit stays near it (measured: 0.4 deg with the prior, 1.0 without,
+    against 5.0 and 10.0)."""
     points, normals = can
     facet = np.radians(30.0)
     azimuth = np.arctan2(points[:, 1], points[:, 0]) - np.radians(10.0)
@@ -270,11 +272,11 @@ def test_model_normal_error_keeps_wrong_normals_from_turning_the_fit(can):
 
     def axial_turn_deg(model_normal_sigma):
         fit = rectify_pose(points, p_PC, X_PO_TRUE, normals_O=faceted, n_PC=n_PC,
-                           prior_covariance=vision, options=RectifierOptions(
-                               model_normal_sigma=model_normal_sigma))
+                           prior_covariance=vision if with_prior else None,
+                           options=RectifierOptions(model_normal_sigma=model_normal_sigma))
         return abs(np.degrees(pose_error(X_PO_TRUE, fit.X_PO)[2]))
 
     assert axial_turn_deg(0.0) > 3.0
-    assert axial_turn_deg(np.radians(21.3)) < 1.0
+    assert axial_turn_deg(np.radians(21.3)) < (1.0 if with_prior else 1.5)
     with pytest.raises(ValueError, match="model_normal_sigma"):
         RectifierOptions(model_normal_sigma=-0.1)
