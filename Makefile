@@ -43,9 +43,10 @@ test: setup
 	DRAKE_ALLOW_NETWORK=meshcat $(PY) -m pytest -q -ra -n auto --maxprocesses 4 --dist worksteal
 
 # Every number and figure README.md quotes, from the JSON these write (about
-# nine hours on 2 cores: the 50-trial can sweep and the 25-trial sweeps over
-# the objects, plain, with the probe, with one model error in the fit and
-# with each sample's own, about one to two hours each).
+# thirteen hours on 2 cores: the two 50-trial can sweeps and the 25-trial
+# sweeps over the objects, plain, with the probe, with one model error in
+# the fit, with each sample's own, with the model's normal error and with
+# both, about one to two hours each).
 # README's tables say which of these made them.
 RUN := DRAKE_ALLOW_NETWORK=meshcat $(VENV)/bin/fusion-sim run
 results: setup
@@ -60,6 +61,9 @@ results: setup
 	DRAKE_ALLOW_NETWORK=meshcat $(VENV)/bin/fusion-sim sweep --trials 25 --scenario_text '{controller: {probe_finger: middle}, simulation_duration: 25.0}' --out $(RESULTS)/sweep_objects_probe
 	DRAKE_ALLOW_NETWORK=meshcat $(VENV)/bin/fusion-sim sweep --trials 25 --scenario_text '{rectifier: {options: {model_sigma: 0.0008}}}' --out $(RESULTS)/sweep_objects_model_sigma
 	DRAKE_ALLOW_NETWORK=meshcat $(VENV)/bin/fusion-sim sweep --trials 25 --scenario_text '{rectifier: {model_errors: true}}' --out $(RESULTS)/sweep_objects_model_errors
+	DRAKE_ALLOW_NETWORK=meshcat $(VENV)/bin/fusion-sim sweep --trials 25 --scenario_text '{rectifier: {model_normal_errors: true}}' --out $(RESULTS)/sweep_objects_model_normal_errors
+	DRAKE_ALLOW_NETWORK=meshcat $(VENV)/bin/fusion-sim sweep --trials 25 --scenario_text '{rectifier: {model_errors: true, model_normal_errors: true}}' --out $(RESULTS)/sweep_objects_both_model_errors
+	DRAKE_ALLOW_NETWORK=meshcat $(VENV)/bin/fusion-sim sweep --objects can --trials 50 --scenario_text '{rectifier: {model_errors: true, model_normal_errors: true}}' --out $(RESULTS)/sweep_both_model_errors
 	$(RUN) --scenario_name Probe --out $(RESULTS)/probe
 	$(RUN) --scenario_name Ideal --scenario_text '{controller: {probe_finger: middle}, simulation_duration: 25.0}' --out $(RESULTS)/ideal_probe
 	DRAKE_ALLOW_NETWORK=meshcat $(PY) benchmarks/rectifier.py --objects can --trials 200 --fusion-trials 25 --cases paper_sim,scanned_5_contacts,scanned_3_contacts,large_error --solvers paper,fast,fast_prior,scipy_lm --json $(RESULTS)/rectifier.json
