@@ -251,6 +251,10 @@ def main(argv=None) -> int:
                     "One fit on the acquired model")
     comparison_table(args.results, "sweep_objects_model_errors",
                      "Each sample's own error in the fit (model_errors off / on)")
+    comparison_table(args.results, "sweep_objects_model_normal_errors",
+                     "The model's normals in the fit (model_normal_errors off / on)")
+    comparison_table(args.results, "sweep_objects_both_model_errors",
+                     "The model's normals in the fit (both switches off / on)")
     return 0
 
 
