@@ -234,9 +234,6 @@ class _Problem:
             # the model does not know which face it meets, pulls less.
             sigma2 = options.contact_sigma**2
             state.factor = (sigma2 / (sigma2 + options.model_sigma**2 + rows[:, 46])).tolist()
-            normal_sigma2 = sigma2 / options.normal_weight**2 if options.normal_weight else 1.0
-            state.normal_factor = np.sqrt(normal_sigma2 / (
-                normal_sigma2 + options.model_normal_sigma**2 + rows[:, 47]))
         elif options.prior_weight > 0:
             # The contacts' motion since the start, [L w, v] (w the rotation
             # vector of R R_init^T, v = t - R R_init^T t_init).
@@ -246,12 +243,16 @@ class _Problem:
             state.prior = np.concatenate([(index.radius * aa.angle()) * aa.axis(),
                                           t - dR @ self.t_init])
             state.extra_cost += 0.5 * options.prior_weight * float(state.prior @ state.prior)
-        if state.normal_factor is None and self.n_PC is not None and options.model_normal_sigma:
-            # Without a prior the model's normal error still weighs the
-            # normal term down against the contacts' distances.
+        if self.n_PC is not None and (self.pose_prior is not None
+                                      or options.model_normal_sigma):
+            # The normal term weighs by its variance: the sensor's, the
+            # model's own normal error and, with a prior, the sample's local
+            # variance (without one, the model's error alone still weighs it
+            # down against the contacts' distances).
             normal_sigma2 = options.contact_sigma**2 / options.normal_weight**2
-            state.normal_factor = np.full(len(p), np.sqrt(normal_sigma2 / (
-                normal_sigma2 + options.model_normal_sigma**2)))
+            local = rows[:, 47] if self.pose_prior is not None else 0.0
+            state.normal_factor = np.broadcast_to(np.sqrt(normal_sigma2 / (
+                normal_sigma2 + options.model_normal_sigma**2 + local)), (len(p),))
         if self.n_PC is not None:
             # Each sample's normal map takes [p, 1] to the surface normal at
             # p, m + S (p - s); a far contact keeps its sample's normal (the
