@@ -55,6 +55,14 @@ results: setup
 	$(RUN) --scenario_name Push --out $(RESULTS)/push
 	$(RUN) --scenario_name Slip --out $(RESULTS)/slip
 	$(RUN) --scenario_name Regrip --out $(RESULTS)/regrip
+	$(RUN) --scenario_name Push --scenario_text '{tracking: {contact_prior: false}}' --out $(RESULTS)/push_contact_only_fits
+	$(RUN) --scenario_name Slip --scenario_text '{tracking: {contact_prior: false}}' --out $(RESULTS)/slip_contact_only_fits
+	$(RUN) --scenario_name Regrip --scenario_text '{tracking: {contact_prior: false}}' --out $(RESULTS)/regrip_contact_only_fits
+	$(RUN) --scenario_name Ideal --scenario_text '{tracking: {enabled: true}, disturbance: {enabled: true, start_after: 0.5, duration: 0.15, force_W: [0, 12, 0], p_BoBq_B: [0, 0, 0.11]}}' --out $(RESULTS)/ideal_push
+	$(RUN) --scenario_name Ideal --scenario_text '{tracking: {enabled: true, contact_prior: false}, disturbance: {enabled: true, start_after: 0.5, duration: 0.15, force_W: [0, 12, 0], p_BoBq_B: [0, 0, 0.11]}}' --out $(RESULTS)/ideal_push_contact_only_fits
+	$(RUN) --scenario_text '{random_seed: 1}' --out $(RESULTS)/default_seed1
+	$(RUN) --scenario_name DefaultTwoCameras --out $(RESULTS)/two_cameras_0
+	$(RUN) --scenario_name DefaultTwoCameras --scenario_text '{random_seed: 1}' --out $(RESULTS)/two_cameras_1
 	DRAKE_ALLOW_NETWORK=meshcat $(PY) benchmarks/reality_gap.py --trials 1 --objects can --json $(RESULTS)/reality_gap.json --plot $(RESULTS)/reality_gap.png
 	DRAKE_ALLOW_NETWORK=meshcat $(VENV)/bin/fusion-sim sweep --objects can --trials 50 --out $(RESULTS)/sweep
 	DRAKE_ALLOW_NETWORK=meshcat $(VENV)/bin/fusion-sim sweep --trials 25 --out $(RESULTS)/sweep_objects

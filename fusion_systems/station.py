@@ -689,7 +689,9 @@ def _AddFilter(builder, hardware, scenario, localiser, compensator,
         rectifier_options=_rectifier_options(scenario, model),
         support_z_W=(scenario.rectifier.support_z_W
                      if scenario.rectifier.support_plane else None),
-        use_contacts=use_contacts))
+        use_contacts=use_contacts,
+        model_sigmas_O=(model.sigmas_O if scenario.rectifier.model_errors
+                        else None)))
     for source, sink in (("X_WO", "vision_X_WO"),
                          ("covariance", "vision_covariance"),
                          ("valid", "vision_valid"), ("stamp", "vision_stamp")):

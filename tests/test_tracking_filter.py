@@ -94,6 +94,32 @@ def test_touch_calibrates_the_camera():
     assert last.nis < 0.01
 
 
+def test_conditioning_on_a_map_fit_is_the_kalman_update():
+    """A MAP fit that took the belief as its prior hands the filter the
+    posterior pose; conditioning on it must give the full belief (the
+    camera calibration's error included, through its correlation with the
+    pose) and the NIS that the linear update of the same measurement gives.
+    The measurement leaves x free, as two parallel contact faces do."""
+    f = _filter()
+    X_OC = RigidTransform(RollPitchYaw(np.pi, 0, 0), [0.0, 0.0, 0.8])
+    state = f.update(f.initial("P"), X_TRUE, SIGMA, X_OC=X_OC).state
+    state = f.predict(state, 0.1)
+    R = np.diag([np.radians(0.5) ** 2] * 3 + [1e4, 0.0003 ** 2, 0.0003 ** 2])
+    Z = X_TRUE @ error_transform([0.01, -0.005, 0.002, 0.0, 0.003, -0.002])
+    kalman = f.update(state, Z, R)
+    conditioned = f.condition(state, kalman.state.X_FO,
+                              kalman.state.pose_covariance)
+    np.testing.assert_allclose(conditioned.state.covariance,
+                               kalman.state.covariance, rtol=1e-6, atol=1e-14)
+    np.testing.assert_allclose(conditioned.state.camera_error,
+                               kalman.state.camera_error, atol=1e-9)
+    assert conditioned.nis == pytest.approx(kalman.nis, rel=1e-3)
+    with pytest.raises(ValueError, match="covariance must be"):
+        f.condition(state, Z, np.full((6, 6), np.nan))
+    with pytest.raises(ValueError, match="needs a belief with a pose"):
+        f.condition(f.initial("P"), Z, SIGMA)
+
+
 def test_frame_change_keeps_the_pose_in_W():
     f = _filter()
     state = f.update(f.initial("W"), X_TRUE, SIGMA).state

@@ -113,7 +113,8 @@ class PoseTrackingFilter(LeafSystem):
                  model_normals_O, kinematics, X_WC: RigidTransform,
                  calibration_sigma: tuple[float, float], period: float,
                  rectifier_options: RectifierOptions | None = None,
-                 support_z_W: float | None = None, use_contacts: bool = True):
+                 support_z_W: float | None = None, use_contacts: bool = True,
+                 model_sigmas_O=None):
         super().__init__()
         self._use_contacts = bool(use_contacts)
         if not period > 0:
@@ -127,6 +128,9 @@ class PoseTrackingFilter(LeafSystem):
         self._kin = kinematics
         self._X_WC = X_WC
         self._options = rectifier_options
+        # Each model sample's own error: only a fit with a prior uses it.
+        self._sigmas_O = (None if model_sigmas_O is None
+                          else np.asarray(model_sigmas_O, float))
         self._support_z_W = support_z_W
         self._palm = np.diag([config.palm_sigma_rad ** 2] * 3
                              + [config.palm_sigma_m ** 2] * 3)
@@ -309,16 +313,23 @@ class PoseTrackingFilter(LeafSystem):
         p_PC = self._p_PC.Eval(context).reshape(n, 3)
         n_PC = self._n_PC.Eval(context).reshape(n, 3)
         p_PT = self._p_PT.Eval(context).reshape(n, 3)
+        prior = (belief.pose_covariance if self._config.contact_prior
+                 else None)
         try:
             fit = rectify_pose(self._points_O, p_PC[mask], belief.X_FO,
                                n_PC=n_PC[mask], normals_O=self._normals_O,
-                               options=self._options, obstacles_P=p_PT[~mask])
+                               options=self._options, obstacles_P=p_PT[~mask],
+                               prior_covariance=prior,
+                               model_sigmas_O=self._sigmas_O)
         except (ValueError, RuntimeError) as error:
             return belief, f"contact fit failed ({error})", False, rejected
         if not fit.converged:
             return belief, f"contact fit not used ({fit.status})", False, rejected
-        update = self._filter.update(belief, fit.X_PO, fit.covariance,
-                                     force=True)
+        if prior is None:
+            update = self._filter.update(belief, fit.X_PO, fit.covariance,
+                                         force=True)
+        else:
+            update = self._filter.condition(belief, fit.X_PO, fit.covariance)
         gate = self._config.slip.innovation_gate
         if update.nis <= gate or tactile_slip:
             return (update.state, f"contacts fused (NIS {update.nis:.1f})",

@@ -59,9 +59,18 @@ class TrackingConfig:
     vision_floor_sigma_m: float = 0.002
     vision_floor_sigma_rad: float = math.radians(1.0)
 
-    # Contact fits (rectify_pose from the filter's estimate, no prior) are
-    # fused at this rate while two or more fingers touch (Hz).
+    # Contact fits (rectify_pose from the filter's estimate) are fused at
+    # this rate while two or more fingers touch (Hz).
     contact_hz: float = 20.0
+
+    # Each contact fit takes the filter's belief (its pose and pose
+    # covariance) as its prior and the filter is conditioned on the fit's
+    # posterior (a MAP update: the iterated EKF's, for a measurement as
+    # nonlinear as contacts on a model). False: a contact-only fit from the
+    # belief's pose, fused as a measurement with the fit's own covariance;
+    # on the one-view model such fits land in other minima from tick to
+    # tick (README, "Tracking through manipulation").
+    contact_prior: bool = True
 
     # Vision poses whose innovation is larger (NIS, chi-square with 6 dof;
     # 99.9 %) are rejected as outliers unless the grasp slips.

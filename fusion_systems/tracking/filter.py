@@ -83,7 +83,8 @@ class Update:
 
     Attributes:
         state: the belief after it (the one before if it was rejected).
-        innovation: (6,) log(X^-1 Z) in O before the update.
+        innovation: (6,) log(X^-1 Z) in O before the update (from
+            ``condition``: the posterior's shift from the belief).
         nis: its normalised squared size (innovation^T S^-1 innovation),
             chi-square with 6 degrees of freedom for a consistent filter.
         accepted: False when ``nis`` exceeded the gate.
@@ -195,6 +196,57 @@ class PoseFilter:
             state, X_FO=X_FO, covariance=covariance,
             camera_error=state.camera_error + dx[_CAMERA]),
             innovation, nis, True)
+
+    def condition(self, state: FilterState, X_FO: RigidTransform,
+                  covariance: np.ndarray) -> Update:
+        """The belief given a pose posterior (``X_FO``, ``covariance`` on its
+        error in O) from a fit that already took this belief's pose and
+        pose covariance as its prior: a MAP contact fit, the iterated EKF's
+        update for a measurement as nonlinear as the contacts on a model.
+        The calibration error is conditioned through its correlation with
+        the pose. The returned NIS is the one the equivalent linear update
+        would have (the posterior's shift against the covariance it
+        removed), for the caller's gate; ``accepted`` is always True.
+
+        Raises:
+            ValueError: ``covariance`` not a finite symmetric 6 x 6, or no
+                pose in the belief.
+        """
+        Sigma = np.asarray(covariance, float)
+        if Sigma.shape != (6, 6) or not np.all(np.isfinite(Sigma)) or \
+                not np.allclose(Sigma, Sigma.T, atol=1e-12):
+            raise ValueError("covariance must be a finite symmetric 6 x 6, "
+                             f"got {Sigma}")
+        if state.X_FO is None:
+            raise ValueError("condition needs a belief with a pose; fuse a "
+                             "measurement first")
+        P = state.covariance
+        P_pp = P[_POSE, _POSE]
+        delta = pose_error(state.X_FO, X_FO)
+        # The calibration's regression on the pose: the measurement sees
+        # only the pose, so the calibration given the pose is unchanged.
+        G = np.linalg.solve(P_pp, P[_POSE, _CAMERA]).T
+        posterior = np.empty_like(P)
+        posterior[_POSE, _POSE] = Sigma
+        posterior[_CAMERA, _POSE] = G @ Sigma
+        posterior[_POSE, _CAMERA] = posterior[_CAMERA, _POSE].T
+        posterior[_CAMERA, _CAMERA] = (P[_CAMERA, _CAMERA]
+                                       - G @ P[_POSE, _CAMERA]
+                                       + G @ Sigma @ G.T)
+        posterior = 0.5 * (posterior + posterior.T)
+        # The shift's covariance in a linear update is P_pp - Sigma; scaled
+        # to P_pp's own deviations, directions it hardly shrank (what the
+        # contacts leave free) carry no test.
+        T = 1.0 / np.sqrt(np.diag(P_pp))
+        D = T[:, None] * (P_pp - Sigma) * T[None, :]
+        values, vectors = np.linalg.eigh(0.5 * (D + D.T))
+        keep = values > 1e-6
+        y = vectors[:, keep].T @ (T * delta)
+        nis = float(np.sum(y ** 2 / values[keep]))
+        return Update(dataclasses.replace(
+            state, X_FO=X_FO, covariance=posterior,
+            camera_error=state.camera_error + G @ delta),
+            delta, nis, True)
 
     @staticmethod
     def change_frame(state: FilterState, X_NF: RigidTransform, frame: str
