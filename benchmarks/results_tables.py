@@ -230,6 +230,74 @@ def benchmark_table(results: Path, name: str, heading: str) -> None:
     print()
 
 
+def tracking_table(results: Path) -> None:
+    """README's tracking table: each tracking scenario's estimates, the
+    filter with contact-only fits beside it."""
+    rows = []
+    for name in ("push", "slip", "regrip", "ideal_push"):
+        path = results / name / "summary.json"
+        if not path.is_file():
+            continue
+        runs = [("fused (filter)", json.loads(path.read_text()), "fused")]
+        other = results / f"{name}_contact_only_fits" / "summary.json"
+        if other.is_file():
+            runs.append(("fused, contact-only fits",
+                         json.loads(other.read_text()), "fused"))
+        runs += [(label, runs[0][1], key) for label, key in (
+            ("vision only", "vision_only"),
+            ("touch only (the rectifier)", "touch_only"))]
+        motion = runs[0][1]["in_hand_motion"] or {}
+        for k, (label, summary, key) in enumerate(runs):
+            T = summary["tracking"][key]
+            recovery = ("never" if T["recovery_s"] is None
+                        else f"{T['recovery_s']:.2f} s")
+            head = (f"| {name} (placed {summary['placement_error_mm']} mm) | "
+                    f"{motion.get('translation_mm')} mm, "
+                    f"{motion.get('rotation_deg')}° |" if k == 0 else "| | |")
+            rows.append(f"{head} {label} | "
+                        f"{_cell(T['median_translation_mm'])} / "
+                        f"{_cell(T['max_translation_mm'])} mm | "
+                        f"{_cell(T['median_rotation_deg'], 1)} / "
+                        f"{_cell(T['max_rotation_deg'], 1)}° | {recovery} |")
+    if rows:
+        print("| scenario | true in-hand motion | estimate | median / max "
+              "translation | median / max rotation | recovery |")
+        print("|---|---|---|---|---|---|")
+        print("\n".join(rows) + "\n")
+
+
+def vision_table(results: Path) -> None:
+    """README's vision table, from benchmarks/vision.py's JSON."""
+    path = results / "vision.json"
+    if not path.is_file():
+        return
+    record = json.loads(path.read_text())
+    print("| condition | trials | method | recognised | wrong object | on a "
+          "distractor | median t (mm) | median r (deg) | median centre (mm) | "
+          "median ms | visible |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|")
+
+    def number(value, digits):
+        return "-" if value is None or value != value else f"{value:.{digits}f}"
+
+    for condition, C in record["conditions"].items():
+        details = record["details"][condition]
+        for method, M in C["methods"].items():
+            D = details["methods"][method]
+            print(f"| {condition} | {C['trials']} | {method} | "
+                  f"{M['recognition_rate']:.0%} | {M['wrong_object_rate']:.0%} | "
+                  f"{D['on_distractor_rate']:.0%} | "
+                  f"{number(M['median_translation_error_mm'], 2)} | "
+                  f"{number(M['median_rotation_error_deg'], 1)} | "
+                  f"{number(D['median_centre_error_mm'], 1)} | "
+                  f"{number(M['median_time_ms'], 0)} | "
+                  f"{details['median_visible_fraction']:.2f} |")
+    print(f"\ncalibration {record['calibration_error_mm']:.2f} mm / "
+          f"{record['calibration_error_deg']:.2f}°; one-view Chamfer (mm): "
+          + ", ".join(f"{k} {v:.2f}" for k, v in
+                      record["acquisition_chamfer_mm"].items()) + "\n")
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("results", type=Path)
@@ -237,6 +305,8 @@ def main(argv=None) -> int:
     if not args.results.is_dir():
         parser.error(f"{args.results} is not a directory")
     trial_table(args.results)
+    tracking_table(args.results)
+    vision_table(args.results)
     reality_gap_table(args.results)
     sweep_table(args.results)
     per_object_table(args.results)

@@ -12,7 +12,7 @@ METHOD_KEYS = {"recognition_rate", "wrong_object_rate", "median_translation_erro
                "median_rotation_error_deg", "median_time_ms"}
 
 
-def test_tiny_benchmark_writes_the_schema(tmp_path):
+def test_tiny_benchmark_writes_the_schema(tmp_path, capsys):
     benchmark = load_module(PROJECT_ROOT / "benchmarks" / "vision.py", "vision_benchmark")
     out = tmp_path / "vision.json"
     summary = benchmark.main(["--tiny", "--json", str(out)])
@@ -44,3 +44,12 @@ def test_tiny_benchmark_writes_the_schema(tmp_path):
     assert set(written["acquisition_chamfer_mm"]) == {"can"}
     assert math.isfinite(written["acquisition_chamfer_mm"]["can"])
     assert summary["objects"] == ["can"]
+    # README's table is printed from this JSON, a row per condition and method.
+    tables = load_module(PROJECT_ROOT / "benchmarks" / "results_tables.py",
+                         "results_tables")
+    capsys.readouterr()
+    tables.vision_table(tmp_path)
+    rows = [line for line in capsys.readouterr().out.splitlines()
+            if line.startswith("| ") and not line.startswith("| condition")]
+    assert len(rows) == 3 * len(benchmark.CONDITIONS)
+    assert rows[0].startswith("| upright | 1 | sift |")

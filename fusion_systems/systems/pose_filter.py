@@ -302,8 +302,10 @@ class PoseTrackingFilter(LeafSystem):
 
     def _fuse_contacts(self, context, belief: FilterState, mask,
                        tactile_slip: bool, rejected):
-        """Fuses a contact fit from the filter's estimate. A fit farther
-        than the gate (NIS) is taken while the fingertips say the object
+        """Fuses a contact fit from the filter's estimate: with
+        ``contact_prior`` a MAP fit whose prior is the belief, on whose
+        posterior the belief is conditioned; else a contact-only fit, fused
+        as a measurement. A fit farther than the gate (NIS) is taken while the fingertips say the object
         slips; otherwise it is rejected (a fit on the acquired model can
         jump to another minimum), unless ``CONSISTENT_FITS`` rejected fits
         in a row agree with each other: then the object has moved in the

@@ -20,8 +20,11 @@ so that touch, which sees the object in P without the camera, calibrates the
 camera while it holds the object (delta's estimate is carried in the state,
 the pose's error is reset to zero after each update). The update is the usual one on the
 manifold: the innovation is log(X^-1 Z), the correction is applied on the
-right, and the covariance is updated in Joseph form. Pure numpy and pydrake
-math.
+right, and the covariance is updated in Joseph form. A fit that already
+weighed its measurement against the belief (a MAP contact fit with the
+belief as its prior) is taken in by ``condition`` instead: the pose becomes
+the fit's posterior and the calibration error follows through its
+correlation with the pose. Pure numpy and pydrake math.
 """
 
 from __future__ import annotations

@@ -1,0 +1,40 @@
+"""benchmarks/results_tables.py prints README's tracking table from the
+tracking scenarios' summaries, with the contact-only-fit runs beside them."""
+
+import json
+
+from conftest import load_module
+from fusion_systems.paths import PROJECT_ROOT
+
+
+def _tracking(median_mm, recovery_s):
+    return {"median_translation_mm": median_mm, "max_translation_mm": 10.0,
+            "median_rotation_deg": 4.0, "max_rotation_deg": 9.0,
+            "recovery_s": recovery_s}
+
+
+def _summary(fused_mm):
+    return {"placement_error_mm": 4.2,
+            "in_hand_motion": {"translation_mm": 2.4, "rotation_deg": 1.2},
+            "tracking": {"fused": _tracking(fused_mm, 0.5),
+                         "vision_only": _tracking(12.0, None),
+                         "touch_only": _tracking(5.6, None)}}
+
+
+def test_tracking_table_puts_each_estimate_of_a_scenario_together(
+        tmp_path, capsys):
+    tables = load_module(PROJECT_ROOT / "benchmarks" / "results_tables.py",
+                         "results_tables")
+    for name, fused in (("push", 4.6), ("push_contact_only_fits", 6.7)):
+        (tmp_path / name).mkdir()
+        (tmp_path / name / "summary.json").write_text(
+            json.dumps(_summary(fused)))
+    tables.tracking_table(tmp_path)
+    rows = [line for line in capsys.readouterr().out.splitlines()
+            if line.startswith("| push") or line.startswith("| |")]
+    assert rows == [
+        "| push (placed 4.2 mm) | 2.4 mm, 1.2° | fused (filter) | "
+        "4.60 / 10.00 mm | 4.0 / 9.0° | 0.50 s |",
+        "| | | fused, contact-only fits | 6.70 / 10.00 mm | 4.0 / 9.0° | 0.50 s |",
+        "| | | vision only | 12.00 / 10.00 mm | 4.0 / 9.0° | never |",
+        "| | | touch only (the rectifier) | 5.60 / 10.00 mm | 4.0 / 9.0° | never |"]
