@@ -12,7 +12,17 @@ from pathlib import Path
 
 
 def _cell(value, digits=2) -> str:
-    return "–" if value is None else f"{value:.{digits}f}"
+    missing = value is None or value != value  # None or NaN
+    return "–" if missing else f"{value:.{digits}f}"
+
+
+def _print_table(columns: list[str], rows: list[str]) -> None:
+    """A Markdown table of ``rows`` (already "| ... |" lines), if any."""
+    if not rows:
+        return
+    print("| " + " | ".join(columns) + " |")
+    print("|" + "---|" * len(columns))
+    print("\n".join(rows) + "\n")
 
 
 def trial_table(results: Path) -> None:
@@ -35,11 +45,9 @@ def trial_table(results: Path) -> None:
         rows.append(f"| {summary['scenario']} | | placed | "
                     f"{summary['placement_error_mm']} mm from the target, "
                     f"success {summary['success']} | | | | |")
-    if rows:
-        print("| scenario | frame | estimate | median t (mm) | max t (mm) | "
-              "median r (deg) | median ADD (mm) | median ADD-S (mm) |")
-        print("|---|---|---|---|---|---|---|---|")
-        print("\n".join(rows) + "\n")
+    _print_table(["scenario", "frame", "estimate", "median t (mm)",
+                  "max t (mm)", "median r (deg)", "median ADD (mm)",
+                  "median ADD-S (mm)"], rows)
 
 
 def reality_gap_table(results: Path) -> None:
@@ -259,11 +267,9 @@ def tracking_table(results: Path) -> None:
                         f"{_cell(T['max_translation_mm'])} mm | "
                         f"{_cell(T['median_rotation_deg'], 1)} / "
                         f"{_cell(T['max_rotation_deg'], 1)}° | {recovery} |")
-    if rows:
-        print("| scenario | true in-hand motion | estimate | median / max "
-              "translation | median / max rotation | recovery |")
-        print("|---|---|---|---|---|---|")
-        print("\n".join(rows) + "\n")
+    _print_table(["scenario", "true in-hand motion", "estimate",
+                  "median / max translation", "median / max rotation",
+                  "recovery"], rows)
 
 
 def vision_table(results: Path) -> None:
@@ -272,27 +278,25 @@ def vision_table(results: Path) -> None:
     if not path.is_file():
         return
     record = json.loads(path.read_text())
-    print("| condition | trials | method | recognised | wrong object | on a "
-          "distractor | median t (mm) | median r (deg) | median centre (mm) | "
-          "median ms | visible |")
-    print("|---|---|---|---|---|---|---|---|---|---|---|")
-
-    def number(value, digits):
-        return "-" if value is None or value != value else f"{value:.{digits}f}"
-
+    rows = []
     for condition, C in record["conditions"].items():
         details = record["details"][condition]
         for method, M in C["methods"].items():
             D = details["methods"][method]
-            print(f"| {condition} | {C['trials']} | {method} | "
-                  f"{M['recognition_rate']:.0%} | {M['wrong_object_rate']:.0%} | "
-                  f"{D['on_distractor_rate']:.0%} | "
-                  f"{number(M['median_translation_error_mm'], 2)} | "
-                  f"{number(M['median_rotation_error_deg'], 1)} | "
-                  f"{number(D['median_centre_error_mm'], 1)} | "
-                  f"{number(M['median_time_ms'], 0)} | "
-                  f"{details['median_visible_fraction']:.2f} |")
-    print(f"\ncalibration {record['calibration_error_mm']:.2f} mm / "
+            rows.append(
+                f"| {condition} | {C['trials']} | {method} | "
+                f"{M['recognition_rate']:.0%} | {M['wrong_object_rate']:.0%} | "
+                f"{D['on_distractor_rate']:.0%} | "
+                f"{_cell(M['median_translation_error_mm'])} | "
+                f"{_cell(M['median_rotation_error_deg'], 1)} | "
+                f"{_cell(D['median_centre_error_mm'], 1)} | "
+                f"{_cell(M['median_time_ms'], 0)} | "
+                f"{details['median_visible_fraction']:.2f} |")
+    _print_table(["condition", "trials", "method", "recognised",
+                  "wrong object", "on a distractor", "median t (mm)",
+                  "median r (deg)", "median centre (mm)", "median ms",
+                  "visible"], rows)
+    print(f"calibration {record['calibration_error_mm']:.2f} mm / "
           f"{record['calibration_error_deg']:.2f}°; one-view Chamfer (mm): "
           + ", ".join(f"{k} {v:.2f}" for k, v in
                       record["acquisition_chamfer_mm"].items()) + "\n")
