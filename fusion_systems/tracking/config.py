@@ -26,8 +26,8 @@ class TrackingConfig:
 
     # Whether the fusion filter's estimate drives the grasp controller (it
     # then plans the grasp, re-grasps and the placement on it) instead of
-    # the rectifier (touch only), as without tracking. Off: on seed 0 the
-    # filter's estimate made Push and Slip drop the can (README).
+    # the rectifier (touch only), as without tracking. Off: over six runs
+    # of Push, Slip and Regrip each placed two within 5 mm (README).
     drives_controller: bool = False
 
     # The filter's random walk of the object's pose in its frame (in the
