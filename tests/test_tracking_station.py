@@ -114,3 +114,18 @@ def test_the_chosen_estimate_drives_the_controller(text, source):
     diagram, _ = MakeFusionStation(load_scenario(scenario_name="Ideal",
                                                  scenario_text=text))
     assert _estimate_source(diagram) == source
+
+
+@pytest.mark.parametrize("model_errors", [False, True])
+def test_the_filter_s_fits_weigh_the_model_s_own_errors_with_the_switch(
+        model_errors):
+    """rectifier.model_errors reaches the fusion filter's MAP contact fits
+    as it reaches the rectifier's: each acquired sample's own error."""
+    scenario = load_scenario(scenario_name="Push", scenario_text=(
+        f"{{rectifier: {{model_errors: {str(model_errors).lower()}}}}}"))
+    diagram, _ = MakeFusionStation(scenario)
+    sigmas = diagram.GetSubsystemByName("tracking_filter")._sigmas_O
+    assert (sigmas is not None) == model_errors
+    if model_errors:
+        rectifier = diagram.GetSubsystemByName("rectifier")
+        np.testing.assert_array_equal(sigmas, rectifier._sigmas_O)

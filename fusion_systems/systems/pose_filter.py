@@ -305,8 +305,8 @@ class PoseTrackingFilter(LeafSystem):
         """Fuses a contact fit from the filter's estimate: with
         ``contact_prior`` a MAP fit whose prior is the belief, on whose
         posterior the belief is conditioned; else a contact-only fit, fused
-        as a measurement. A fit farther than the gate (NIS) is taken while the fingertips say the object
-        slips; otherwise it is rejected (a fit on the acquired model can
+        as a measurement. A fit farther than the gate (NIS) is taken while
+        the fingertips say the object slips; otherwise it is rejected (a fit on the acquired model can
         jump to another minimum), unless ``CONSISTENT_FITS`` rejected fits
         in a row agree with each other: then the object has moved in the
         hand, and that is slip evidence too. Returns (belief, note, moved,
