@@ -10,7 +10,6 @@ it.
 
 import shutil
 import subprocess
-import tempfile
 from pathlib import Path
 
 import numpy as np
@@ -36,24 +35,27 @@ def screenshot(html: Path, png: Path) -> np.ndarray:
     # beside the parallel suite) but has hung now and then (seen three
     # times in full suites, once twice in a row): a hung attempt is stopped
     # after 60 s and retried, up to three attempts, each in a fresh profile.
+    # The profile lives beside the screenshot, in pytest's temporary
+    # directory: chromium's helpers can still be writing to it after the
+    # browser exits, which made removing it at once fail (seen once).
     attempts = 3
     for attempt in range(attempts):
-        with tempfile.TemporaryDirectory() as profile:
-            try:
-                subprocess.run(
-                    [CHROMIUM, "--headless", "--no-sandbox", "--disable-gpu",
-                     "--use-angle=swiftshader", "--enable-unsafe-swiftshader",
-                     "--disable-background-networking",
-                     "--disable-component-update", "--disable-sync",
-                     "--no-first-run", f"--user-data-dir={profile}",
-                     f"--window-size={WIDTH},{HEIGHT}",
-                     "--virtual-time-budget=15000", f"--screenshot={png}",
-                     html.resolve().as_uri()],
-                    check=True, capture_output=True, timeout=60)
-                break
-            except subprocess.TimeoutExpired:
-                if attempt == attempts - 1:
-                    raise
+        profile = png.parent / f"{png.stem}_profile_{attempt}"
+        try:
+            subprocess.run(
+                [CHROMIUM, "--headless", "--no-sandbox", "--disable-gpu",
+                 "--use-angle=swiftshader", "--enable-unsafe-swiftshader",
+                 "--disable-background-networking",
+                 "--disable-component-update", "--disable-sync",
+                 "--no-first-run", f"--user-data-dir={profile}",
+                 f"--window-size={WIDTH},{HEIGHT}",
+                 "--virtual-time-budget=15000", f"--screenshot={png}",
+                 html.resolve().as_uri()],
+                check=True, capture_output=True, timeout=60)
+            break
+        except subprocess.TimeoutExpired:
+            if attempt == attempts - 1:
+                raise
     return imread(png)[:, :, :3]
 
 
