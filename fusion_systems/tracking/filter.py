@@ -48,6 +48,21 @@ def _skew(p: np.ndarray) -> np.ndarray:
                      [-p[1], p[0], 0.0]])
 
 
+def _checked_6x6(value, name: str, *, semidefinite: bool) -> np.ndarray:
+    """``value`` as a finite symmetric 6 x 6 (positive semi-definite too if
+    asked), or a ValueError naming it."""
+    M = np.asarray(value, float)
+    ok = (M.shape == (6, 6) and bool(np.all(np.isfinite(M)))
+          and np.allclose(M, M.T, atol=1e-12))
+    if ok and semidefinite:
+        ok = np.linalg.eigvalsh(M)[0] >= -1e-12
+    if not ok:
+        kind = "positive semi-definite " if semidefinite else ""
+        raise ValueError(f"{name} must be a finite symmetric {kind}6 x 6, "
+                         f"got {M}")
+    return M
+
+
 def adjoint(X: RigidTransform) -> np.ndarray:
     """Ad(X_AB): maps a twist [w; v] in B to the same motion in A."""
     R, p = X.rotation().matrix(), X.translation()
@@ -159,11 +174,7 @@ class PoseFilter:
         Raises:
             ValueError: R not a symmetric positive semi-definite 6 x 6.
         """
-        R = np.asarray(R, float)
-        if R.shape != (6, 6) or not np.all(np.isfinite(R)) or not np.allclose(
-                R, R.T, atol=1e-12) or np.linalg.eigvalsh(R)[0] < -1e-12:
-            raise ValueError("R must be a finite symmetric positive "
-                             f"semi-definite 6 x 6, got {R}")
+        R = _checked_6x6(R, "R", semidefinite=True)
         if state.X_FO is None:
             covariance = state.covariance.copy()
             covariance[_POSE, _POSE] = R
@@ -215,11 +226,7 @@ class PoseFilter:
             ValueError: ``covariance`` not a finite symmetric 6 x 6, or no
                 pose in the belief.
         """
-        Sigma = np.asarray(covariance, float)
-        if Sigma.shape != (6, 6) or not np.all(np.isfinite(Sigma)) or \
-                not np.allclose(Sigma, Sigma.T, atol=1e-12):
-            raise ValueError("covariance must be a finite symmetric 6 x 6, "
-                             f"got {Sigma}")
+        Sigma = _checked_6x6(covariance, "covariance", semidefinite=False)
         if state.X_FO is None:
             raise ValueError("condition needs a belief with a pose; fuse a "
                              "measurement first")
