@@ -49,6 +49,8 @@ test: setup
 # both, about one to two hours each).
 # README's tables say which of these made them.
 RUN := DRAKE_ALLOW_NETWORK=meshcat $(VENV)/bin/fusion-sim run
+# The oracle world's 12 N push at the can's top (README, "Tracking").
+IDEAL_PUSH := disturbance: {enabled: true, start_after: 0.5, duration: 0.15, force_W: [0, 12, 0], p_BoBq_B: [0, 0, 0.11]}
 results: setup
 	$(RUN) --out $(RESULTS)/default
 	$(RUN) --scenario_name Ideal --out $(RESULTS)/ideal
@@ -58,8 +60,8 @@ results: setup
 	$(RUN) --scenario_name Push --scenario_text '{tracking: {contact_prior: false}}' --out $(RESULTS)/push_contact_only_fits
 	$(RUN) --scenario_name Slip --scenario_text '{tracking: {contact_prior: false}}' --out $(RESULTS)/slip_contact_only_fits
 	$(RUN) --scenario_name Regrip --scenario_text '{tracking: {contact_prior: false}}' --out $(RESULTS)/regrip_contact_only_fits
-	$(RUN) --scenario_name Ideal --scenario_text '{tracking: {enabled: true}, disturbance: {enabled: true, start_after: 0.5, duration: 0.15, force_W: [0, 12, 0], p_BoBq_B: [0, 0, 0.11]}}' --out $(RESULTS)/ideal_push
-	$(RUN) --scenario_name Ideal --scenario_text '{tracking: {enabled: true, contact_prior: false}, disturbance: {enabled: true, start_after: 0.5, duration: 0.15, force_W: [0, 12, 0], p_BoBq_B: [0, 0, 0.11]}}' --out $(RESULTS)/ideal_push_contact_only_fits
+	$(RUN) --scenario_name Ideal --scenario_text '{tracking: {enabled: true}, $(IDEAL_PUSH)}' --out $(RESULTS)/ideal_push
+	$(RUN) --scenario_name Ideal --scenario_text '{tracking: {enabled: true, contact_prior: false}, $(IDEAL_PUSH)}' --out $(RESULTS)/ideal_push_contact_only_fits
 	$(RUN) --scenario_text '{random_seed: 1}' --out $(RESULTS)/default_seed1
 	$(RUN) --scenario_name DefaultTwoCameras --out $(RESULTS)/two_cameras_0
 	$(RUN) --scenario_name DefaultTwoCameras --scenario_text '{random_seed: 1}' --out $(RESULTS)/two_cameras_1
