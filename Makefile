@@ -43,7 +43,7 @@ test: setup
 	DRAKE_ALLOW_NETWORK=meshcat $(PY) -m pytest -q -ra -n auto --maxprocesses 4 --dist worksteal
 
 # Every number and figure README.md quotes, from the JSON these write (about
-# fourteen hours on 2 cores: the two 50-trial can sweeps and the 25-trial
+# fifteen hours on 2 cores: the two 50-trial can sweeps and the 25-trial
 # sweeps over the objects, plain, with the probe, with one model error in
 # the fit, with each sample's own, with the model's normal error and with
 # both, about one to two hours each).
@@ -62,6 +62,18 @@ results: setup
 	$(RUN) --scenario_name Regrip --scenario_text '{tracking: {contact_prior: false}}' --out $(RESULTS)/regrip_contact_only_fits
 	$(RUN) --scenario_name Ideal --scenario_text '{tracking: {enabled: true}, $(IDEAL_PUSH)}' --out $(RESULTS)/ideal_push
 	$(RUN) --scenario_name Ideal --scenario_text '{tracking: {enabled: true, contact_prior: false}, $(IDEAL_PUSH)}' --out $(RESULTS)/ideal_push_contact_only_fits
+	for scenario in Push Slip Regrip; do \
+	  name=$$(echo $$scenario | tr A-Z a-z); \
+	  $(RUN) --scenario_name $$scenario --scenario_text '{tracking: {drives_controller: true}}' --out $(RESULTS)/$${name}_filter_drives; done
+	for run in "Push 1" "Push 2" "Slip 1"; do set -- $$run; \
+	  name=$$(echo $$1 | tr A-Z a-z)_seed$$2; \
+	  $(RUN) --scenario_name $$1 --scenario_text "{random_seed: $$2}" --out $(RESULTS)/$$name; \
+	  $(RUN) --scenario_name $$1 --scenario_text "{random_seed: $$2, tracking: {contact_prior: false}}" --out $(RESULTS)/$${name}_contact_only_fits; \
+	  $(RUN) --scenario_name $$1 --scenario_text "{random_seed: $$2, tracking: {drives_controller: true}}" --out $(RESULTS)/$${name}_filter_drives; done
+	for run in "Push 0 push" "Slip 0 slip" "Regrip 0 regrip" "Push 1 push_seed1" "Push 2 push_seed2" "Slip 1 slip_seed1"; do set -- $$run; \
+	  $(RUN) --scenario_name $$1 --scenario_text "{random_seed: $$2, tracking: {re_anchor_recognitions: 3}}" --out $(RESULTS)/$$3_re_anchor; done
+	DRAKE_ALLOW_NETWORK=meshcat $(PY) benchmarks/filter_trace.py --scenario_text '{random_seed: 1}' --until 12.5 --json $(RESULTS)/filter_trace_push1.json
+	DRAKE_ALLOW_NETWORK=meshcat $(PY) benchmarks/filter_trace.py --scenario_text '{random_seed: 1, tracking: {re_anchor_recognitions: 3}}' --until 12.5 --json $(RESULTS)/filter_trace_push1_re_anchor.json
 	$(RUN) --scenario_text '{random_seed: 1}' --out $(RESULTS)/default_seed1
 	$(RUN) --scenario_name DefaultTwoCameras --out $(RESULTS)/two_cameras_0
 	$(RUN) --scenario_name DefaultTwoCameras --scenario_text '{random_seed: 1}' --out $(RESULTS)/two_cameras_1

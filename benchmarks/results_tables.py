@@ -272,6 +272,63 @@ def tracking_table(results: Path) -> None:
                   "recovery"], rows)
 
 
+SEEDED_RUNS = ("push", "slip", "regrip", "push_seed1", "push_seed2",
+               "slip_seed1")
+
+
+def seeds_table(results: Path) -> None:
+    """README's table of the tracking runs over seeds: each estimate's
+    median / maximum translation and median rotation over the hold, beside
+    the same run with contact-only fits and with re-anchoring on agreeing
+    recognitions (and how often each filter re-anchored), and where the can
+    was placed with the rectifier and with the filter driving."""
+
+    def load(name):
+        path = results / name / "summary.json"
+        return json.loads(path.read_text()) if path.is_file() else None
+
+    def estimate(summary, key):
+        if summary is None:
+            return "–"
+        T = summary["tracking"][key]
+        return (f"{_cell(T['median_translation_mm'])} / "
+                f"{_cell(T['max_translation_mm'], 1)} mm, "
+                f"{_cell(T['median_rotation_deg'], 1)}°")
+
+    def re_anchored(summary, key):
+        if summary is None:
+            return "–"
+        return (f"{estimate(summary, key)} "
+                f"({summary['re_anchors'][key]} re-anchors)")
+
+    def placed(summary):
+        if summary is None:
+            return "–"
+        return (f"{summary['placement_error_mm']} mm, "
+                + ("success" if summary["success"] else "miss"))
+
+    rows = []
+    for name in SEEDED_RUNS:
+        summary = load(name)
+        if summary is None:
+            continue
+        motion = summary["in_hand_motion"] or {}
+        again = load(name + "_re_anchor")
+        rows.append(
+            f"| {name} | {motion.get('translation_mm')} mm, "
+            f"{motion.get('rotation_deg')}° | {estimate(summary, 'fused')} | "
+            f"{estimate(load(name + '_contact_only_fits'), 'fused')} | "
+            f"{re_anchored(again, 'fused')} | "
+            f"{estimate(summary, 'vision_only')} | "
+            f"{re_anchored(again, 'vision_only')} | "
+            f"{estimate(summary, 'touch_only')} | "
+            f"{placed(summary)} / {placed(load(name + '_filter_drives'))} |")
+    _print_table(["run", "true in-hand motion", "fused (filter)",
+                  "fused, contact-only fits", "fused, re-anchoring",
+                  "vision only", "vision only, re-anchoring", "touch only",
+                  "placed (rectifier / filter driving)"], rows)
+
+
 def vision_table(results: Path) -> None:
     """README's vision table, from benchmarks/vision.py's JSON."""
     path = results / "vision.json"
@@ -310,6 +367,7 @@ def main(argv=None) -> int:
         parser.error(f"{args.results} is not a directory")
     trial_table(args.results)
     tracking_table(args.results)
+    seeds_table(args.results)
     vision_table(args.results)
     reality_gap_table(args.results)
     sweep_table(args.results)

@@ -694,7 +694,8 @@ def _AddFilter(builder, hardware, scenario, localiser, compensator,
                         else None)))
     for source, sink in (("X_WO", "vision_X_WO"),
                          ("covariance", "vision_covariance"),
-                         ("valid", "vision_valid"), ("stamp", "vision_stamp")):
+                         ("valid", "vision_valid"), ("stamp", "vision_stamp"),
+                         ("recognised", "vision_recognised")):
         builder.Connect(tracker.GetOutputPort(source),
                         fusion.GetInputPort(sink))
     for port in ("p_PC", "n_PC", "valid", "fingertip_p_PT", "X_WP"):

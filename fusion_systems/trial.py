@@ -349,6 +349,8 @@ def _tracking(handles: FusionStationHandles, log: TrialLog, context):
                        np.array([s != NO_ESTIMATE for s in log.status])),
     }
     windows = disturbance_windows(t, track.pushing, X_PO_true, carried)
+    memory = handles.tracking.filter.memory(
+        handles.tracking.filter.GetMyContextFromRoot(context))
     X_WP_believed = poses_from_rows(np.nan_to_num(log.X_WP_believed))
     scores, in_palm, per_sample = {}, {}, {}
     for name, (X_est, estimated) in estimates.items():
@@ -371,9 +373,13 @@ def _tracking(handles: FusionStationHandles, log: TrialLog, context):
         # Tactile samples with each kind of evidence (the fused filter's).
         "slip_evidence_samples": dict(zip(
             ("friction_cone_edge", "contacts_sliding", "fit_moved"),
-            handles.tracking.filter.memory(
-                handles.tracking.filter.GetMyContextFromRoot(context)
-            ).evidence_counts)),
+            memory.evidence_counts)),
+        # Times each filter took in recognitions it had rejected, once
+        # enough of them in a row agreed that its estimate was wrong.
+        "re_anchors": {name: int(f.memory(f.GetMyContextFromRoot(
+            context)).re_anchors) for name, f in (
+                ("fused", handles.tracking.filter),
+                ("vision_only", handles.tracking.vision_filter))},
     }
     per_sample["_held"] = held
     per_sample["_windows"] = windows

@@ -38,3 +38,25 @@ def test_tracking_table_puts_each_estimate_of_a_scenario_together(
         "| | | fused, contact-only fits | 6.70 / 10.00 mm | 4.0 / 9.0° | 0.50 s |",
         "| | | vision only | 12.00 / 10.00 mm | 4.0 / 9.0° | never |",
         "| | | touch only (the rectifier) | 5.60 / 10.00 mm | 4.0 / 9.0° | never |"]
+
+
+def test_seeds_table_puts_each_run_s_variants_on_one_row(tmp_path, capsys):
+    tables = load_module(PROJECT_ROOT / "benchmarks" / "results_tables.py",
+                         "results_tables")
+    for name, fused in (("push_seed1", 4.5), ("push_seed1_contact_only_fits",
+                                              8.9),
+                        ("push_seed1_re_anchor", 5.8),
+                        ("push_seed1_filter_drives", 6.1)):
+        summary = _summary(fused)
+        summary["success"] = name.endswith("drives")
+        summary["re_anchors"] = {"fused": 2, "vision_only": 1}
+        (tmp_path / name).mkdir()
+        (tmp_path / name / "summary.json").write_text(json.dumps(summary))
+    tables.seeds_table(tmp_path)
+    rows = [line for line in capsys.readouterr().out.splitlines()
+            if line.startswith("| push")]
+    assert rows == [
+        "| push_seed1 | 2.4 mm, 1.2° | 4.50 / 10.0 mm, 4.0° | "
+        "8.90 / 10.0 mm, 4.0° | 5.80 / 10.0 mm, 4.0° (2 re-anchors) | "
+        "12.00 / 10.0 mm, 4.0° | 12.00 / 10.0 mm, 4.0° (1 re-anchors) | "
+        "5.60 / 10.0 mm, 4.0° | 4.2 mm, miss / 4.2 mm, success |"]

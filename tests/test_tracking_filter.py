@@ -156,3 +156,29 @@ def test_slip_evidence():
     moved = slip_evidence(inside, p_SC + [0.0, 0.001, 0.0], n_S, valid,
                           p_SC, 0.01, config)
     assert moved.slipping and "sliding" in moved.reason
+
+
+def test_widening_by_an_agreed_innovation_re_anchors_the_pose():
+    """A belief made overconfident rejects a measurement 30 deg away; widened
+    by that innovation, the same measurement moves the pose most of the way
+    along it while what the belief knew across it stays."""
+    f = _filter()
+    turned = X_TRUE @ RigidTransform(RollPitchYaw(0.0, 0.0, np.radians(30.0)),
+                                     [0.0, 0.0, 0.0])
+    tight = np.diag([np.radians(0.5) ** 2] * 3 + [0.0005 ** 2] * 3)
+    state = f.update(f.initial("P"), X_TRUE, tight).state
+    rejected = f.update(state, turned, SIGMA)
+    assert not rejected.accepted and rejected.nis > 100
+    after = f.update(PoseFilter.widened(state, rejected.innovation), turned,
+                     SIGMA, force=True).state
+    left = pose_error(after.X_FO, turned)
+    # Within the measurement's own 2 deg (and 4 mm) of it.
+    assert np.degrees(np.linalg.norm(left[:3])) < 2.0
+    assert np.linalg.norm(left[3:]) < 0.004
+    # Across the innovation (the turns about x and y) the belief keeps what
+    # it knew: there the measurement is combined with it as by any update.
+    combined = 1.0 / (1.0 / tight[0, 0] + 1.0 / SIGMA[0, 0])
+    np.testing.assert_allclose(np.diag(after.pose_covariance)[:2],
+                               [combined] * 2, rtol=1e-9)
+    with pytest.raises(ValueError, match="innovation must be 6 finite"):
+        PoseFilter.widened(state, [np.nan] * 6)

@@ -51,6 +51,10 @@ def test_the_filter_fuses_the_tracked_camera_frames(tracked):
     tracker = handles.tracking.tracker
     state = tracker.tracker_state(tracker.GetMyContextFromRoot(context))
     assert state.frames >= 5 and state.valid, state.status
+    # It says which frames tracked from a recognition (not the prediction).
+    recognised = tracker.get_recognised_output_port().Eval(
+        tracker.GetMyContextFromRoot(context))[0]
+    assert recognised == float(state.status.endswith("(from recognition)"))
     assert diagram.GetOutputPort("tracking.valid").Eval(context)[0] == 1.0
     covariance = diagram.GetOutputPort("tracking.covariance").Eval(context)
     assert np.all(np.isfinite(covariance))

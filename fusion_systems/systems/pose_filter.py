@@ -55,6 +55,12 @@ class FilterMemory:
     # last of them.
     rejected_fits: int = 0
     X_PO_rejected: RigidTransform | None = None
+    # Recognitions rejected in a row that agree with each other, and the
+    # last of them: (its pose in the belief's frame, its covariance, that
+    # frame).
+    rejected_recognitions: int = 0
+    recognition_rejected: tuple | None = None
+    re_anchors: int = 0
     vision_updates: int = 0
     contact_updates: int = 0
     slips: int = 0
@@ -62,6 +68,14 @@ class FilterMemory:
     # cone's edge, contacts sliding over the tips, a contact fit that says
     # the object moved.
     evidence_counts: tuple[int, int, int] = (0, 0, 0)
+
+
+def _agree(Z_a: RigidTransform, R_a, Z_b: RigidTransform, R_b,
+           gate: float) -> bool:
+    """Whether two pose measurements (covariances on their errors in O) are
+    of one pose: their difference's NIS under the sum is within ``gate``."""
+    d = pose_error(Z_a, Z_b)
+    return float(d @ np.linalg.solve(R_a + R_b, d)) <= gate
 
 
 class PoseTrackingFilter(LeafSystem):
@@ -76,6 +90,7 @@ class PoseTrackingFilter(LeafSystem):
         - vision_covariance
         - vision_valid
         - vision_stamp
+        - vision_recognised
         - p_PC
         - n_PC
         - valid
@@ -94,7 +109,8 @@ class PoseTrackingFilter(LeafSystem):
 
     Inputs: the ``VisionTracker``'s ``X_WO``, ``covariance`` (registration
     only: the filter carries the camera calibration's error as a state),
-    ``valid`` and ``stamp``; the contact localiser's ``p_PC``, ``n_PC``,
+    ``valid``, ``stamp`` and ``recognised`` (1.0 when the frame tracked from
+    a new recognition, not from this filter's prediction); the contact localiser's ``p_PC``, ``n_PC``,
     ``valid``, ``fingertip_p_PT``, ``X_WP``; the compensated ``wrenches``
     (6n, [tau; f] in the sensor frames); the encoders' ``measured_state``
     (for the sensor frames, through the robot's kinematic model); the
@@ -145,6 +161,8 @@ class PoseTrackingFilter(LeafSystem):
             "vision_covariance", AbstractValue.Make(np.eye(6)))
         self._vision_valid = self.DeclareVectorInputPort("vision_valid", 1)
         self._vision_stamp = self.DeclareVectorInputPort("vision_stamp", 1)
+        self._vision_recognised = self.DeclareVectorInputPort(
+            "vision_recognised", 1)
         self._p_PC = self.DeclareVectorInputPort("p_PC", 3 * n)
         self._n_PC = self.DeclareVectorInputPort("n_PC", 3 * n)
         self._valid = self.DeclareVectorInputPort("valid", n)
@@ -223,11 +241,15 @@ class PoseTrackingFilter(LeafSystem):
                       contact_updates=m.contact_updates)
         stamp = self._vision_stamp.Eval(context)[0]
         vision_stamp = m.vision_stamp
+        recognitions = (m.rejected_recognitions, m.recognition_rejected)
+        re_anchors = m.re_anchors
         if stamp > m.vision_stamp:
             vision_stamp = stamp
             if self._vision_valid.Eval(context)[0] > 0.5:
-                belief, note = self._fuse_vision(context, belief, X_WP, slipping)
+                belief, note, recognitions = self._fuse_vision(
+                    context, belief, X_WP, slipping, recognitions)
                 counts["vision_updates"] += note.startswith("vision fused")
+                re_anchors += "recognitions agree" in note
                 notes.append(note)
                 if phase in ON_TABLE and belief.X_FO is not None:
                     belief = self._fuse_support(belief, X_WP)
@@ -254,15 +276,22 @@ class PoseTrackingFilter(LeafSystem):
             p_SC=history, slip_until=slip_until, tactile_until=tactile_until,
             slipping=slipping, rejected_fits=rejected[0],
             X_PO_rejected=rejected[1],
+            rejected_recognitions=recognitions[0],
+            recognition_rejected=recognitions[1], re_anchors=re_anchors,
             slips=m.slips + (slipping and not m.slipping),
             evidence_counts=tuple(int(a + b) for a, b in zip(
                 m.evidence_counts, kinds)), **counts))
 
-    def _fuse_vision(self, context, belief: FilterState, X_WP, slipping):
+    def _fuse_vision(self, context, belief: FilterState, X_WP, slipping,
+                     recognitions):
+        """Fuses the tracked pose; a rejected recognition counts towards
+        ``re_anchor_recognitions`` rejected ones in a row that agree, on
+        which the belief is widened and the last taken in. Returns (belief,
+        note, (rejected recognitions in a row, the last of them))."""
         Z_WO = self._vision_X_WO.Eval(context)
         R = np.asarray(self._vision_covariance.Eval(context), float)
         if not np.all(np.isfinite(R)):
-            return belief, "vision: no covariance"
+            return belief, "vision: no covariance", recognitions
         R = R + self._vision_floor
         X_OC = Z_WO.inverse() @ self._X_WC
         Z = Z_WO
@@ -271,11 +300,27 @@ class PoseTrackingFilter(LeafSystem):
             Z = X_WP.inverse() @ Z_WO
             A = adjoint(Z.inverse())
             R = R + A @ self._palm @ A.T
-        update = self._filter.update(belief, Z, 0.5 * (R + R.T), X_OC=X_OC,
-                                     force=slipping)
-        if not update.accepted:
-            return belief, f"vision rejected (NIS {update.nis:.0f})"
-        return update.state, f"vision fused (NIS {update.nis:.1f})"
+        R = 0.5 * (R + R.T)
+        update = self._filter.update(belief, Z, R, X_OC=X_OC, force=slipping)
+        recognised = self._vision_recognised.Eval(context)[0] > 0.5
+        if update.accepted:
+            return (update.state, f"vision fused (NIS {update.nis:.1f})",
+                    (0, None) if recognised else recognitions)
+        note = f"vision rejected (NIS {update.nis:.0f})"
+        needed = self._config.re_anchor_recognitions
+        if not recognised or needed == 0:
+            return belief, note, recognitions
+        count, last = recognitions
+        agrees = last is not None and last[2] == belief.frame and _agree(
+            last[0], last[1], Z, R, self._config.vision_gate)
+        count = count + 1 if agrees else 1
+        if count < needed:
+            return (belief, f"{note}, {count} recognitions in a row",
+                    (count, (Z, R, belief.frame)))
+        widened = self._filter.widened(belief, update.innovation)
+        update = self._filter.update(widened, Z, R, X_OC=X_OC, force=True)
+        return (update.state, f"vision fused (NIS {update.nis:.1f}): {count} "
+                "recognitions agree the estimate is wrong", (0, None))
 
     def _fuse_support(self, belief: FilterState, X_WP) -> FilterState:
         """The object stands upright on the believed table top."""

@@ -29,12 +29,14 @@ NOTHING_TO_TRACK = "nothing to track from yet"
 @dataclasses.dataclass(frozen=True)
 class VisionTrackerState:
     """The tracker's state: the last frame's outcome (``valid``,
-    ``status``, ``stamp`` its time), the last tracked pose and its
+    ``status``, ``stamp`` its time, ``recognised`` whether it tracked from a
+    new recognition), the last tracked pose and its
     registration covariance (held while lost), the frames processed, the
     table's plane and the self-filter's registration of the robot (the
     robot as seen = ``T_robot_C`` times the robot as believed, in C)."""
 
     valid: bool = False
+    recognised: bool = False
     status: str = NOTHING_TO_TRACK
     X_WO: RigidTransform | None = None
     covariance: np.ndarray | None = None
@@ -64,6 +66,7 @@ class VisionTracker(LeafSystem):
         - valid
         - status
         - stamp
+        - recognised
 
     ``depth_image`` (ImageDepth32F) is the camera's, noised here with the
     scenario's depth noise; ``measured_state`` is the hand-arm's measured
@@ -77,7 +80,9 @@ class VisionTracker(LeafSystem):
     pose), ``covariance`` (abstract 6 x 6, its registration error [w; v] in
     O without the calibration's; inf before the first), ``valid`` (1, 1.0
     when this frame tracked), ``status`` (abstract str), ``stamp`` (1, the
-    time of the frame).
+    time of the frame), ``recognised`` (1, 1.0 when this frame tracked from
+    a new recognition: a pose found without the prediction, so that a
+    filter fed the prediction's tracks can tell them apart).
     """
 
     def __init__(self, *, model_points_O, model_normals_O,
@@ -139,6 +144,10 @@ class VisionTracker(LeafSystem):
         self._stamp_out = self.DeclareVectorOutputPort(
             "stamp", 1, lambda context, out: out.SetAtIndex(
                 0, self.tracker_state(context).stamp),
+            prerequisites_of_calc=ticket)
+        self._recognised_out = self.DeclareVectorOutputPort(
+            "recognised", 1, lambda context, out: out.SetAtIndex(
+                0, float(self.tracker_state(context).recognised)),
             prerequisites_of_calc=ticket)
 
     def tracker_state(self, context) -> VisionTrackerState:
@@ -214,7 +223,8 @@ class VisionTracker(LeafSystem):
         ok = result is not None and result.valid
         state.get_mutable_abstract_state(self._state).set_value(
             VisionTrackerState(
-                valid=ok, status=status,
+                valid=ok, recognised=ok and source == "from recognition",
+                status=status,
                 X_WO=result.X_WO if ok else previous.X_WO,
                 covariance=result.covariance if ok else previous.covariance,
                 stamp=t, frames=frames, table_plane_C=plane,
@@ -249,3 +259,6 @@ class VisionTracker(LeafSystem):
 
     def get_stamp_output_port(self):
         return self._stamp_out
+
+    def get_recognised_output_port(self):
+        return self._recognised_out

@@ -76,6 +76,17 @@ class TrackingConfig:
     # 99.9 %) are rejected as outliers unless the grasp slips.
     vision_gate: float = 22.5
 
+    # Recognitions (poses the camera found without the filter's prediction)
+    # rejected in a row that must agree with each other (within the vision
+    # gate) before the filter takes its belief to be wrong: it then widens
+    # its pose covariance by their innovation and takes the last one in.
+    # Without it a belief made overconfident (by tracks that started from
+    # it, or by contact fits on the one-view model) rejects every later
+    # recognition. 0 (the default): never; over six runs 3 helped vision
+    # only and hurt the fused filter on Slip, whose recognitions agreed on a
+    # wrong turn (README, "Tracking through manipulation").
+    re_anchor_recognitions: int = 0
+
     # The ICP tracker between recognitions.
     tracker: TrackerConfig = dataclasses.field(default_factory=TrackerConfig)
 
@@ -95,6 +106,9 @@ class TrackingConfig:
             if not (np.isfinite(value) and value > 0):
                 raise ValueError(f"tracking.{name} must be positive, got "
                                  f"{value!r}")
+        if self.re_anchor_recognitions < 0:
+            raise ValueError("tracking.re_anchor_recognitions must be >= 0 "
+                             f"(0: never), got {self.re_anchor_recognitions!r}")
 
 
 @dataclasses.dataclass

@@ -259,6 +259,25 @@ class PoseFilter:
             delta, nis, True)
 
     @staticmethod
+    def widened(state: FilterState, innovation: np.ndarray) -> FilterState:
+        """The belief with its pose covariance grown by the outer product of
+        a pose ``innovation`` (6, in O) that measurements it rejected agree
+        on: the evidence says the belief is wrong by about that much (the
+        innovation-based covariance adaptation of adaptive Kalman filters,
+        Mohamed and Schwarz 1999), so that an update with it then moves the
+        pose most of the way along it and leaves the other directions be.
+
+        Raises:
+            ValueError: ``innovation`` not 6 finite numbers.
+        """
+        d = np.asarray(innovation, float)
+        if d.shape != (6,) or not np.all(np.isfinite(d)):
+            raise ValueError(f"innovation must be 6 finite numbers, got {d}")
+        covariance = state.covariance.copy()
+        covariance[_POSE, _POSE] += np.outer(d, d)
+        return dataclasses.replace(state, covariance=covariance)
+
+    @staticmethod
     def change_frame(state: FilterState, X_NF: RigidTransform, frame: str
                      ) -> FilterState:
         """The same belief in frame N, X_NO = X_NF X_FO (the error is in O,

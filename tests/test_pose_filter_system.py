@@ -1,0 +1,95 @@
+"""PoseTrackingFilter alone, fed fixed inputs: how it treats the camera's
+recognitions against the tracks that started from its own prediction."""
+
+import numpy as np
+import pytest
+from pydrake.math import RigidTransform, RollPitchYaw
+from pydrake.systems.analysis import Simulator
+
+from fusion_systems import hand
+from fusion_systems.grasping.phases import Phase
+from fusion_systems.pose_fitting import pose_error
+from fusion_systems.systems.pose_filter import PoseTrackingFilter
+from fusion_systems.tracking import TrackingConfig
+
+X_WC = RigidTransform(RollPitchYaw(np.pi, 0.0, 0.0), [0.5, 0.0, 0.8])
+X_WO = RigidTransform([0.5, 0.0, 0.06])
+# The registration's own covariance, as small as a tracked can's claims
+# (the filter adds its 2 mm / 1 deg floor).
+R = np.diag([np.radians(0.2) ** 2] * 3 + [0.0002 ** 2] * 3)
+PERIOD = 0.01
+
+
+def _filter(**config):
+    points = np.random.default_rng(0).standard_normal((200, 3)) * 0.03
+    system = PoseTrackingFilter(
+        config=TrackingConfig(enabled=True, **config), model_points_O=points,
+        model_normals_O=points / np.linalg.norm(points, axis=1)[:, None],
+        kinematics=None, X_WC=X_WC, calibration_sigma=(np.radians(0.5), 0.005),
+        period=PERIOD)
+    simulator = Simulator(system)
+    context = simulator.get_mutable_context()
+    n, nx = len(hand.FINGER_NAMES), 2 * len(hand.ALL_JOINTS)
+    for name, value in (("p_PC", np.zeros(3 * n)), ("n_PC", np.zeros(3 * n)),
+                        ("valid", np.zeros(n)),
+                        ("fingertip_p_PT", np.zeros(3 * n)),
+                        ("wrenches", np.zeros(6 * n)),
+                        ("measured_state", np.zeros(nx)),
+                        ("vision_covariance", R),
+                        ("X_WP", RigidTransform()), ("phase", Phase.OBSERVE),
+                        ("vision_X_WO", X_WO), ("vision_valid", [0.0]),
+                        ("vision_recognised", [0.0]), ("vision_stamp", [-1.0])):
+        system.GetInputPort(name).FixValue(context, value)
+    # Half a period in, so that each frame below is one tick.
+    simulator.AdvanceTo(0.5 * PERIOD)
+    return system, simulator
+
+
+def _frame(system, simulator, X, recognised, stamp):
+    """One camera frame, taken in by the filter's next tick."""
+    context = simulator.get_mutable_context()
+    system.GetInputPort("vision_X_WO").FixValue(context, X)
+    system.GetInputPort("vision_valid").FixValue(context, [1.0])
+    system.GetInputPort("vision_recognised").FixValue(context,
+                                                      [float(recognised)])
+    system.GetInputPort("vision_stamp").FixValue(context, [stamp])
+    simulator.AdvanceTo(context.get_time() + PERIOD)
+    return system.memory(context)
+
+
+@pytest.mark.parametrize("recognised, needed", [(True, 3), (True, 0),
+                                                (False, 3)])
+def test_agreeing_recognitions_re_anchor_a_wrong_belief(recognised, needed):
+    """Ten frames make the belief sure of X_WO; then the camera sees the
+    object turned 40 deg about its axis. Recognitions that agree with each
+    other are taken in after ``re_anchor_recognitions`` of them (0: never);
+    tracks (which started from the filter's own prediction) never overrule
+    it."""
+    system, simulator = _filter(re_anchor_recognitions=needed)
+    stamp = 0.0
+    for _ in range(10):
+        memory = _frame(system, simulator, X_WO, True, stamp)
+        stamp += 0.1
+    assert memory.status.startswith("vision fused")
+    turned = X_WO @ RigidTransform(RollPitchYaw(0.0, 0.0, np.radians(40.0)),
+                                   [0.0, 0.0, 0.0])
+    statuses = []
+    for k in range(5):
+        memory = _frame(system, simulator, turned, recognised, stamp)
+        statuses.append(memory.status)
+        stamp += 0.1
+    error = np.degrees(np.linalg.norm(pose_error(memory.X_WO, turned)[:3]))
+    if recognised and needed:
+        assert all("rejected" in s for s in statuses[:needed - 1])
+        assert "recognitions agree" in statuses[needed - 1]
+        assert memory.re_anchors == 1
+        # Within a few of the floor's 1 deg of the object as seen.
+        assert error < 3.0, statuses
+    else:
+        assert all("rejected" in s for s in statuses), statuses
+        assert memory.re_anchors == 0 and error > 35.0
+
+
+def test_a_negative_count_is_refused():
+    with pytest.raises(ValueError, match="re_anchor_recognitions must be"):
+        TrackingConfig(re_anchor_recognitions=-1)
