@@ -72,6 +72,8 @@ results: setup
 	  $(RUN) --scenario_name $$1 --scenario_text "{random_seed: $$2, tracking: {drives_controller: true}}" --out $(RESULTS)/$${name}_filter_drives; done
 	for run in "Push 0 push" "Slip 0 slip" "Regrip 0 regrip" "Push 1 push_seed1" "Push 2 push_seed2" "Slip 1 slip_seed1"; do set -- $$run; \
 	  $(RUN) --scenario_name $$1 --scenario_text "{random_seed: $$2, tracking: {re_anchor_recognitions: 3}}" --out $(RESULTS)/$$3_re_anchor; done
+	for run in "Push 0 push" "Slip 0 slip" "Regrip 0 regrip" "Push 1 push_seed1" "Slip 1 slip_seed1"; do set -- $$run; \
+	  $(RUN) --scenario_name $$1 --scenario_text "{random_seed: $$2, tracking: {tracks_measure_rotation: false}}" --out $(RESULTS)/$$3_translation_tracks; done
 	DRAKE_ALLOW_NETWORK=meshcat $(PY) benchmarks/filter_trace.py --scenario_text '{random_seed: 1}' --until 12.5 --json $(RESULTS)/filter_trace_push1.json
 	DRAKE_ALLOW_NETWORK=meshcat $(PY) benchmarks/filter_trace.py --scenario_text '{random_seed: 1, tracking: {re_anchor_recognitions: 3}}' --until 12.5 --json $(RESULTS)/filter_trace_push1_re_anchor.json
 	$(RUN) --scenario_text '{random_seed: 1}' --out $(RESULTS)/default_seed1

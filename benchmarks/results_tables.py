@@ -279,9 +279,10 @@ SEEDED_RUNS = ("push", "slip", "regrip", "push_seed1", "push_seed2",
 def seeds_table(results: Path) -> None:
     """README's table of the tracking runs over seeds: each estimate's
     median / maximum translation and median rotation over the hold, beside
-    the same run with contact-only fits and with re-anchoring on agreeing
-    recognitions (and how often each filter re-anchored), and where the can
-    was placed with the rectifier and with the filter driving."""
+    the same run with contact-only fits, with re-anchoring on agreeing
+    recognitions (and how often each filter re-anchored) and with tracks
+    taken for their translation only, and where the can was placed with the
+    rectifier and with the filter driving."""
 
     def load(name):
         path = results / name / "summary.json"
@@ -319,13 +320,17 @@ def seeds_table(results: Path) -> None:
             f"{motion.get('rotation_deg')}° | {estimate(summary, 'fused')} | "
             f"{estimate(load(name + '_contact_only_fits'), 'fused')} | "
             f"{re_anchored(again, 'fused')} | "
+            f"{estimate(load(name + '_translation_tracks'), 'fused')} | "
             f"{estimate(summary, 'vision_only')} | "
             f"{re_anchored(again, 'vision_only')} | "
+            f"{estimate(load(name + '_translation_tracks'), 'vision_only')} | "
             f"{estimate(summary, 'touch_only')} | "
             f"{placed(summary)} / {placed(load(name + '_filter_drives'))} |")
     _print_table(["run", "true in-hand motion", "fused (filter)",
                   "fused, contact-only fits", "fused, re-anchoring",
-                  "vision only", "vision only, re-anchoring", "touch only",
+                  "fused, tracks for translation only", "vision only",
+                  "vision only, re-anchoring",
+                  "vision only, tracks for translation only", "touch only",
                   "placed (rectifier / filter driving)"], rows)
 
 

@@ -93,3 +93,30 @@ def test_agreeing_recognitions_re_anchor_a_wrong_belief(recognised, needed):
 def test_a_negative_count_is_refused():
     with pytest.raises(ValueError, match="re_anchor_recognitions must be"):
         TrackingConfig(re_anchor_recognitions=-1)
+
+
+@pytest.mark.parametrize("measure_rotation", [True, False])
+def test_a_track_from_the_estimate_can_be_taken_for_its_translation_only(
+        measure_rotation):
+    """With ``tracks_measure_rotation`` False, tracks that started from the
+    filter's estimate move its translation (here 5 mm) but not its turn,
+    which only recognitions (and touch) then inform."""
+    system, simulator = _filter(
+        tracks_measure_rotation=measure_rotation)
+    stamp = 0.0
+    for _ in range(3):
+        memory = _frame(system, simulator, X_WO, True, stamp)
+        stamp += 0.1
+    moved = X_WO @ RigidTransform(RollPitchYaw(0.0, 0.0, np.radians(3.0)),
+                                  [0.005, 0.0, 0.0])
+    for _ in range(10):
+        memory = _frame(system, simulator, moved, False, stamp)
+        stamp += 0.1
+    assert memory.status.startswith("vision fused"), memory.status
+    error = pose_error(X_WO, memory.X_WO)
+    assert error[3] == pytest.approx(0.005, abs=0.0015)
+    turned = np.degrees(error[2])
+    if measure_rotation:
+        assert turned == pytest.approx(3.0, abs=1.0)
+    else:
+        assert abs(turned) < 0.1

@@ -34,7 +34,9 @@ def screenshot(html: Path, png: Path) -> np.ndarray:
     # Headless chromium on SwiftShader takes 5-15 s here (up to 30 s
     # beside the parallel suite) but has hung now and then (seen three
     # times in full suites, once twice in a row): a hung attempt is stopped
-    # after 60 s and retried, up to three attempts, each in a fresh profile.
+    # after 120 s and retried, up to three attempts, each in a fresh
+    # profile. (60 s was too short three times in a row once, with three
+    # closed-loop trials running beside the parallel suite.)
     # The profile lives beside the screenshot, in pytest's temporary
     # directory: chromium's helpers can still be writing to it after the
     # browser exits, which made removing it at once fail (seen once).
@@ -51,7 +53,7 @@ def screenshot(html: Path, png: Path) -> np.ndarray:
                  f"--window-size={WIDTH},{HEIGHT}",
                  "--virtual-time-budget=15000", f"--screenshot={png}",
                  html.resolve().as_uri()],
-                check=True, capture_output=True, timeout=60)
+                check=True, capture_output=True, timeout=120)
             break
         except subprocess.TimeoutExpired:
             if attempt == attempts - 1:

@@ -70,6 +70,15 @@ class FilterMemory:
     evidence_counts: tuple[int, int, int] = (0, 0, 0)
 
 
+def _translation_only(R: np.ndarray) -> np.ndarray:
+    """A pose measurement's covariance (on [w; v] in O) with its rotation
+    left free: the translation's block kept, the rest uncorrelated."""
+    free = np.zeros((6, 6))
+    free[:3, :3] = _FREE * np.eye(3)
+    free[3:, 3:] = R[3:, 3:]
+    return free
+
+
 def _agree(Z_a: RigidTransform, R_a, Z_b: RigidTransform, R_b,
            gate: float) -> bool:
     """Whether two pose measurements (covariances on their errors in O) are
@@ -301,8 +310,10 @@ class PoseTrackingFilter(LeafSystem):
             A = adjoint(Z.inverse())
             R = R + A @ self._palm @ A.T
         R = 0.5 * (R + R.T)
-        update = self._filter.update(belief, Z, R, X_OC=X_OC, force=slipping)
         recognised = self._vision_recognised.Eval(context)[0] > 0.5
+        if not recognised and not self._config.tracks_measure_rotation:
+            R = _translation_only(R)
+        update = self._filter.update(belief, Z, R, X_OC=X_OC, force=slipping)
         if update.accepted:
             return (update.state, f"vision fused (NIS {update.nis:.1f})",
                     (0, None) if recognised else recognitions)

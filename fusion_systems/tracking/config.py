@@ -87,6 +87,15 @@ class TrackingConfig:
     # wrong turn (README, "Tracking through manipulation").
     re_anchor_recognitions: int = 0
 
+    # Whether a track that started from the filter's own estimate (not from
+    # a recognition) informs the filter's rotation. ICP on the one-view
+    # model claims turns it cannot see (a can's about its axis) through the
+    # model's normals, 10-60 deg off, and a track from the estimate then
+    # confirms the estimate's own error (README, "Tracking through
+    # manipulation"). False: such a track is taken for its translation
+    # only; the rotation comes from recognitions and touch.
+    tracks_measure_rotation: bool = True
+
     # The ICP tracker between recognitions.
     tracker: TrackerConfig = dataclasses.field(default_factory=TrackerConfig)
 
