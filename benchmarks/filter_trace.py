@@ -9,8 +9,9 @@ a track that started from the filter's own estimate) and that frame's
 status, and, for scoring only, the filter's and that frame's turn about
 the object's axis (the body's z, a can's axis: the turn contacts on a
 cylinder cannot see) against the true pose, the filter's standard
-deviation of that turn and its translation error. The summary counts what the filter took in and rejected, and the
-longest run of rejected recognitions.
+deviation of that turn and its translation error. The summary counts
+what the filter took in and rejected, and the longest run of rejected
+recognitions.
 
 Usage:
     python benchmarks/filter_trace.py [--scenario_name Push]
@@ -26,15 +27,14 @@ from pydrake.common import RandomGenerator
 from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
 from pydrake.systems.framework import EventStatus
 
+from fusion_systems.pose_fitting import pose_error
 from fusion_systems.scenario import load_scenario
 from fusion_systems.station import MakeFusionStation
 
 
-def _turn_about(R_est, R_true, axis_O) -> float:
-    """The error's turn about ``axis_O`` (deg), R_true = R_est exp(w)."""
-    angle_axis = (R_est.inverse() @ R_true).ToAngleAxis()
-    return float(np.degrees(angle_axis.angle()
-                            * angle_axis.axis() @ axis_O))
+def _turn_about(X_est, X_true, axis_O) -> float:
+    """The error's turn about ``axis_O`` (deg, in O)."""
+    return float(np.degrees(pose_error(X_est, X_true)[:3] @ axis_O))
 
 
 def trace(scenario, until: float | None = None) -> list[dict]:
@@ -76,14 +76,13 @@ def trace(scenario, until: float | None = None) -> list[dict]:
                              else "track from the estimate"),
             "frame_status": tracked.status,
             "turn_error_deg": round(_turn_about(
-                memory.X_WO.rotation(), X_WO_true.rotation(), axis_O), 2),
+                memory.X_WO, X_WO_true, axis_O), 2),
             "turn_sigma_deg": round(float(np.degrees(np.sqrt(
                 axis_O @ P @ axis_O))), 3),
             "translation_error_mm": round(float(1e3 * np.linalg.norm(
                 memory.X_WO.translation() - X_WO_true.translation())), 2),
             "frame_turn_error_deg": None if tracked.X_WO is None else round(
-                _turn_about(tracked.X_WO.rotation(), X_WO_true.rotation(),
-                            axis_O), 2),
+                _turn_about(tracked.X_WO, X_WO_true, axis_O), 2),
         })
         return EventStatus.Succeeded()
 

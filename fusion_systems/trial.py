@@ -376,10 +376,11 @@ def _tracking(handles: FusionStationHandles, log: TrialLog, context):
             memory.evidence_counts)),
         # Times each filter took in recognitions it had rejected, once
         # enough of them in a row agreed that its estimate was wrong.
-        "re_anchors": {name: int(f.memory(f.GetMyContextFromRoot(
-            context)).re_anchors) for name, f in (
-                ("fused", handles.tracking.filter),
-                ("vision_only", handles.tracking.vision_filter))},
+        "re_anchors": {
+            "fused": memory.re_anchors,
+            "vision_only": handles.tracking.vision_filter.memory(
+                handles.tracking.vision_filter.GetMyContextFromRoot(
+                    context)).re_anchors},
     }
     per_sample["_held"] = held
     per_sample["_windows"] = windows

@@ -119,8 +119,9 @@ class PoseTrackingFilter(LeafSystem):
     Inputs: the ``VisionTracker``'s ``X_WO``, ``covariance`` (registration
     only: the filter carries the camera calibration's error as a state),
     ``valid``, ``stamp`` and ``recognised`` (1.0 when the frame tracked from
-    a new recognition, not from this filter's prediction); the contact localiser's ``p_PC``, ``n_PC``,
-    ``valid``, ``fingertip_p_PT``, ``X_WP``; the compensated ``wrenches``
+    a new recognition, not from this filter's prediction); the contact
+    localiser's ``p_PC``, ``n_PC``, ``valid``, ``fingertip_p_PT``,
+    ``X_WP``; the compensated ``wrenches``
     (6n, [tau; f] in the sensor frames); the encoders' ``measured_state``
     (for the sensor frames, through the robot's kinematic model); the
     controller's ``phase`` (the robot knows when it holds the object).
