@@ -8,7 +8,9 @@ unframed default view (the whole workspace from far away) filled 10 % of
 it.
 """
 
+import os
 import shutil
+import signal
 import subprocess
 from pathlib import Path
 
@@ -31,31 +33,34 @@ SCENE_THRESHOLD = 25
 def screenshot(html: Path, png: Path) -> np.ndarray:
     """The page as (HEIGHT, WIDTH, 3) floats in [0, 1], rendered by headless
     chromium on the CPU (SwiftShader)."""
-    # Headless chromium on SwiftShader takes 5-15 s here (up to 30 s
-    # beside the parallel suite) but has hung now and then (seen three
-    # times in full suites, once twice in a row): a hung attempt is stopped
-    # after 120 s and retried, up to three attempts, each in a fresh
-    # profile. (60 s was too short three times in a row once, with three
-    # closed-loop trials running beside the parallel suite.)
-    # The profile lives beside the screenshot, in pytest's temporary
-    # directory: chromium's helpers can still be writing to it after the
-    # browser exits, which made removing it at once fail (seen once).
+    # Headless chromium 156 with --virtual-time-budget hangs on the
+    # recording (three 120 s attempts in one CI run; 150 s on an idle
+    # machine), so the page gets a real-time load budget instead: chromium
+    # takes the screenshot once the page has loaded (13 s here), or after
+    # --timeout. A hung attempt is killed with its helper processes (left
+    # running, they would starve the next attempt) and retried in a fresh
+    # profile. The profile lives beside the screenshot, in pytest's
+    # temporary directory: chromium's helpers can still be writing to it
+    # after the browser exits.
     attempts = 3
     for attempt in range(attempts):
         profile = png.parent / f"{png.stem}_profile_{attempt}"
+        browser = subprocess.Popen(
+            [CHROMIUM, "--headless", "--no-sandbox", "--disable-gpu",
+             "--use-angle=swiftshader", "--enable-unsafe-swiftshader",
+             "--disable-background-networking",
+             "--disable-component-update", "--disable-sync",
+             "--no-first-run", f"--user-data-dir={profile}",
+             f"--window-size={WIDTH},{HEIGHT}", "--timeout=60000",
+             f"--screenshot={png}", html.resolve().as_uri()],
+            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+            start_new_session=True)
         try:
-            subprocess.run(
-                [CHROMIUM, "--headless", "--no-sandbox", "--disable-gpu",
-                 "--use-angle=swiftshader", "--enable-unsafe-swiftshader",
-                 "--disable-background-networking",
-                 "--disable-component-update", "--disable-sync",
-                 "--no-first-run", f"--user-data-dir={profile}",
-                 f"--window-size={WIDTH},{HEIGHT}",
-                 "--virtual-time-budget=15000", f"--screenshot={png}",
-                 html.resolve().as_uri()],
-                check=True, capture_output=True, timeout=120)
+            assert browser.wait(timeout=120) == 0, "chromium failed"
             break
         except subprocess.TimeoutExpired:
+            os.killpg(browser.pid, signal.SIGKILL)
+            browser.wait()
             if attempt == attempts - 1:
                 raise
     return imread(png)[:, :, :3]
