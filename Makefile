@@ -43,7 +43,7 @@ test: setup
 	DRAKE_ALLOW_NETWORK=meshcat $(PY) -m pytest -q -ra -n auto --maxprocesses 4 --dist worksteal
 
 # Every number and figure README.md quotes, from the JSON these write (about
-# fifteen hours on 2 cores: the two 50-trial can sweeps and the 25-trial
+# seventeen hours on 2 cores: the three 50-trial can sweeps and the 25-trial
 # sweeps over the objects, plain, with the probe, with one model error in
 # the fit, with each sample's own, with the model's normal error and with
 # both, about one to two hours each).
@@ -76,6 +76,9 @@ results: setup
 	  $(RUN) --scenario_name $$1 --scenario_text "{random_seed: $$2, tracking: {tracks_measure_rotation: false}}" --out $(RESULTS)/$$3_translation_tracks; done
 	DRAKE_ALLOW_NETWORK=meshcat $(PY) benchmarks/filter_trace.py --scenario_text '{random_seed: 1}' --until 12.5 --json $(RESULTS)/filter_trace_push1.json
 	DRAKE_ALLOW_NETWORK=meshcat $(PY) benchmarks/filter_trace.py --scenario_text '{random_seed: 1, tracking: {re_anchor_recognitions: 3}}' --until 12.5 --json $(RESULTS)/filter_trace_push1_re_anchor.json
+	for run in "Push 0 push" "Slip 0 slip" "Regrip 0 regrip" "Push 1 push_seed1" "Push 2 push_seed2" "Slip 1 slip_seed1"; do set -- $$run; \
+	  $(RUN) --scenario_name $$1 --scenario_text "{random_seed: $$2, tracking: {revolution_turn_from_recognitions: true}}" --out $(RESULTS)/$$3_revolution; done
+	DRAKE_ALLOW_NETWORK=meshcat $(PY) benchmarks/filter_trace.py --scenario_text '{random_seed: 1, tracking: {revolution_turn_from_recognitions: true}}' --until 12.5 --json $(RESULTS)/filter_trace_push1_revolution.json
 	$(RUN) --scenario_text '{random_seed: 1}' --out $(RESULTS)/default_seed1
 	$(RUN) --scenario_name DefaultTwoCameras --out $(RESULTS)/two_cameras_0
 	$(RUN) --scenario_name DefaultTwoCameras --scenario_text '{random_seed: 1}' --out $(RESULTS)/two_cameras_1
@@ -88,6 +91,7 @@ results: setup
 	DRAKE_ALLOW_NETWORK=meshcat $(VENV)/bin/fusion-sim sweep --trials 25 --scenario_text '{rectifier: {model_normal_errors: true}}' --out $(RESULTS)/sweep_objects_model_normal_errors
 	DRAKE_ALLOW_NETWORK=meshcat $(VENV)/bin/fusion-sim sweep --trials 25 --scenario_text '{rectifier: {model_errors: true, model_normal_errors: true}}' --out $(RESULTS)/sweep_objects_both_model_errors
 	DRAKE_ALLOW_NETWORK=meshcat $(VENV)/bin/fusion-sim sweep --objects can --trials 50 --scenario_text '{rectifier: {model_errors: true, model_normal_errors: true}}' --out $(RESULTS)/sweep_both_model_errors
+	DRAKE_ALLOW_NETWORK=meshcat $(VENV)/bin/fusion-sim sweep --objects can --trials 50 --scenario_text '{rectifier: {options: {revolution_turn_from_prior: true}}}' --out $(RESULTS)/sweep_revolution
 	$(RUN) --scenario_name Probe --out $(RESULTS)/probe
 	$(RUN) --scenario_name Ideal --scenario_text '{controller: {probe_finger: middle}, simulation_duration: 25.0}' --out $(RESULTS)/ideal_probe
 	DRAKE_ALLOW_NETWORK=meshcat $(PY) benchmarks/rectifier.py --objects can --trials 200 --fusion-trials 25 --cases paper_sim,scanned_5_contacts,scanned_3_contacts,large_error --solvers paper,fast,fast_prior,scipy_lm --json $(RESULTS)/rectifier.json

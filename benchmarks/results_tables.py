@@ -177,14 +177,16 @@ def _trials_of(directory: Path) -> list[dict]:
     return read_trials(path) if path.is_file() else []
 
 
-def comparison_table(results: Path, other: str, heading: str) -> None:
-    """The sweep over the objects (``results/sweep_objects``) beside another
-    of its settings (``results/<other>``), on the seeds both ran; per object
-    and over all of them, ``per_object_summary`` of each."""
+def comparison_table(results: Path, other: str, heading: str,
+                     plain_name: str = "sweep_objects") -> None:
+    """A sweep (``results/<plain_name>``, the one over the objects by
+    default) beside another of its settings (``results/<other>``), on the
+    seeds both ran; per object and over all of them, ``per_object_summary``
+    of each."""
     from fusion_systems.sweep import per_object_summary, run_key
 
     changed = _trials_of(results / other)
-    plain = _trials_of(results / "sweep_objects")
+    plain = _trials_of(results / plain_name)
     both = {run_key(t) for t in changed} & {run_key(t) for t in plain}
     if not both:
         return
@@ -196,8 +198,8 @@ def comparison_table(results: Path, other: str, heading: str) -> None:
 
     without, with_ = summary(plain), summary(changed)
     seeds = sorted({seed for seed, _ in both})
-    print(f"{heading}: seeds {seeds[0]}-{seeds[-1]} of the sweep over the "
-          f"objects, sweep_objects / {other}:\n")
+    print(f"{heading}: seeds {seeds[0]}-{seeds[-1]}, {plain_name} / "
+          f"{other}:\n")
     print("| object | seeds | success fused | success vision only | "
           "fused translation over the hold (mm) | "
           "fused rotation over the hold (deg) | "
@@ -280,9 +282,10 @@ def seeds_table(results: Path) -> None:
     """README's table of the tracking runs over seeds: each estimate's
     median / maximum translation and median rotation over the hold, beside
     the same run with contact-only fits, with re-anchoring on agreeing
-    recognitions (and how often each filter re-anchored) and with tracks
-    taken for their translation only, and where the can was placed with the
-    rectifier and with the filter driving."""
+    recognitions (and how often each filter re-anchored), with tracks
+    taken for their translation only and with the shape's measurements
+    blind to the turn about the can's axis, and where the can was placed
+    with the rectifier and with the filter driving."""
 
     def load(name):
         path = results / name / "summary.json"
@@ -321,16 +324,20 @@ def seeds_table(results: Path) -> None:
             f"{estimate(load(name + '_contact_only_fits'), 'fused')} | "
             f"{re_anchored(again, 'fused')} | "
             f"{estimate(load(name + '_translation_tracks'), 'fused')} | "
+            f"{estimate(load(name + '_revolution'), 'fused')} | "
             f"{estimate(summary, 'vision_only')} | "
             f"{re_anchored(again, 'vision_only')} | "
             f"{estimate(load(name + '_translation_tracks'), 'vision_only')} | "
+            f"{estimate(load(name + '_revolution'), 'vision_only')} | "
             f"{estimate(summary, 'touch_only')} | "
             f"{placed(summary)} / {placed(load(name + '_filter_drives'))} |")
     _print_table(["run", "true in-hand motion", "fused (filter)",
                   "fused, contact-only fits", "fused, re-anchoring",
-                  "fused, tracks for translation only", "vision only",
+                  "fused, tracks for translation only",
+                  "fused, blind to the axial turn", "vision only",
                   "vision only, re-anchoring",
-                  "vision only, tracks for translation only", "touch only",
+                  "vision only, tracks for translation only",
+                  "vision only, blind to the axial turn", "touch only",
                   "placed (rectifier / filter driving)"], rows)
 
 
@@ -392,6 +399,9 @@ def main(argv=None) -> int:
                      "The model's normals in the fit (model_normal_errors off / on)")
     comparison_table(args.results, "sweep_objects_both_model_errors",
                      "The model's normals in the fit (both switches off / on)")
+    comparison_table(args.results, "sweep_revolution",
+                     "The can's axial turn left to vision "
+                     "(revolution_turn_from_prior off / on)", "sweep")
     return 0
 
 

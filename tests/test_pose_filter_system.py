@@ -20,11 +20,14 @@ R = np.diag([np.radians(0.2) ** 2] * 3 + [0.0002 ** 2] * 3)
 PERIOD = 0.01
 
 
-def _filter(**config):
-    points = np.random.default_rng(0).standard_normal((200, 3)) * 0.03
+def _filter(model=None, **config):
+    """The filter on ``model`` (points, normals in O; default: a blob)."""
+    if model is None:
+        points = np.random.default_rng(0).standard_normal((200, 3)) * 0.03
+        model = points, points / np.linalg.norm(points, axis=1)[:, None]
     system = PoseTrackingFilter(
-        config=TrackingConfig(enabled=True, **config), model_points_O=points,
-        model_normals_O=points / np.linalg.norm(points, axis=1)[:, None],
+        config=TrackingConfig(enabled=True, **config), model_points_O=model[0],
+        model_normals_O=model[1],
         kinematics=None, X_WC=X_WC, calibration_sigma=(np.radians(0.5), 0.005),
         period=PERIOD)
     simulator = Simulator(system)
@@ -120,3 +123,53 @@ def test_a_track_from_the_estimate_can_be_taken_for_its_translation_only(
         assert turned == pytest.approx(3.0, abs=1.0)
     else:
         assert abs(turned) < 0.1
+
+
+def _cylinder(radius=0.033, height=0.115, n=3000):
+    """Points on a can's side and caps (axis z through O's origin, base at
+    z = 0) with their outward normals."""
+    rng = np.random.default_rng(1)
+    theta = rng.uniform(0, 2 * np.pi, n)
+    side = np.c_[radius * np.cos(theta), radius * np.sin(theta),
+                 rng.uniform(0, height, n)]
+    r = radius * np.sqrt(rng.uniform(0, 1, n // 3))
+    phi = rng.uniform(0, 2 * np.pi, n // 3)
+    caps = np.c_[r * np.cos(phi), r * np.sin(phi),
+                 np.where(np.arange(n // 3) % 2, height, 0.0)]
+    normals = np.r_[np.c_[np.cos(theta), np.sin(theta), np.zeros(n)],
+                    np.c_[np.zeros((n // 3, 2)),
+                          np.where(np.arange(n // 3) % 2, 1.0, -1.0)]]
+    return np.r_[side, caps], normals
+
+
+@pytest.mark.parametrize("from_recognitions", [False, True])
+def test_tracks_leave_the_turn_about_a_cans_axis_to_the_recognitions(
+        from_recognitions):
+    """On a can's model with ``revolution_turn_from_recognitions``, tracks
+    from the estimate that say the can turned 4 deg about its axis and
+    tilted 2 deg move the belief's tilt but not its turn, which the shape
+    cannot see; without it they move both. Recognitions move the turn
+    either way."""
+    system, simulator = _filter(
+        _cylinder(), revolution_turn_from_recognitions=from_recognitions)
+    stamp = 0.0
+    for _ in range(3):
+        memory = _frame(system, simulator, X_WO, True, stamp)
+        stamp += 0.1
+    moved = X_WO @ RigidTransform(
+        RollPitchYaw(np.radians(2.0), 0.0, np.radians(4.0)), [0.0, 0.0, 0.0])
+    for _ in range(10):
+        memory = _frame(system, simulator, moved, False, stamp)
+        stamp += 0.1
+    assert memory.status.startswith("vision fused"), memory.status
+    tilt, _, turn = np.degrees(pose_error(X_WO, memory.X_WO)[:3])
+    assert tilt == pytest.approx(2.0, abs=0.5)
+    if from_recognitions:
+        assert abs(turn) < 0.1
+    else:
+        assert turn == pytest.approx(4.0, abs=1.0)
+    for _ in range(10):
+        memory = _frame(system, simulator, moved, True, stamp)
+        stamp += 0.1
+    turn = np.degrees(pose_error(X_WO, memory.X_WO)[2])
+    assert turn == pytest.approx(4.0, abs=1.0)

@@ -57,6 +57,6 @@ def test_seeds_table_puts_each_run_s_variants_on_one_row(tmp_path, capsys):
             if line.startswith("| push")]
     assert rows == [
         "| push_seed1 | 2.4 mm, 1.2° | 4.50 / 10.0 mm, 4.0° | "
-        "8.90 / 10.0 mm, 4.0° | 5.80 / 10.0 mm, 4.0° (2 re-anchors) | – | "
-        "12.00 / 10.0 mm, 4.0° | 12.00 / 10.0 mm, 4.0° (1 re-anchors) | – | "
+        "8.90 / 10.0 mm, 4.0° | 5.80 / 10.0 mm, 4.0° (2 re-anchors) | – | – | "
+        "12.00 / 10.0 mm, 4.0° | 12.00 / 10.0 mm, 4.0° (1 re-anchors) | – | – | "
         "5.60 / 10.0 mm, 4.0° | 4.2 mm, miss / 4.2 mm, success |"]

@@ -48,6 +48,7 @@ floats.
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import math
 import time
@@ -60,9 +61,11 @@ from scipy.stats import chi2
 from fusion_systems.pose_fitting.model_index import ModelIndex
 from fusion_systems.pose_fitting.observability import (
     contact_rows, cross, eigh, free_from_eigen, normal_rows, pose_covariance)
-from fusion_systems.pose_fitting.prior import PosePrior, error_transform, pose_error
+from fusion_systems.pose_fitting.prior import (PosePrior, error_transform, pose_error,
+                                              without_direction)
 from fusion_systems.pose_fitting.result import PoseFit, RectifierOptions
-from fusion_systems.pose_fitting.symmetry import model_symmetries
+from fusion_systems.pose_fitting.symmetry import (model_revolution_twist,
+                                                 model_symmetries)
 
 _MAX_ROTATION_STEP = 0.5  # rad: beyond this the linearisation means little
 _MAX_DAMPING = 1e8  # the step has vanished
@@ -487,8 +490,35 @@ def fit_fast(index: ModelIndex, p_PC: np.ndarray, X_PO_init: RigidTransform, *,
                                               M + (2 * M if n_PC is not None else 0),
                                               options)
         total_iterations += extra
-    return _result(best, attempts, total_iterations, hypotheses, prior, index, options,
-                   time_lookup_s, time.perf_counter() - start)
+    fit = _result(best, attempts, total_iterations, hypotheses, prior, index, options,
+                  time_lookup_s, time.perf_counter() - start)
+    if prior is None or not options.revolution_turn_from_prior:
+        return fit
+    return _revolution_turn_from_prior(fit, best["problem"], prior_covariance,
+                                       X_PO_prior, options)
+
+
+def _revolution_turn_from_prior(fit: PoseFit, problem, prior_covariance,
+                                X_PO_prior: RigidTransform,
+                                options: RectifierOptions) -> PoseFit:
+    """``fit`` with its contacts made blind to the turn about the model's
+    axis of revolution (``revolution_turn_from_prior``); its distances and
+    convergence at the pose that leaves."""
+    u = model_revolution_twist(problem.index)
+    if u is None:
+        return fit
+    shift = pose_error(X_PO_prior, fit.X_PO)
+    delta, covariance = without_direction(prior_covariance, shift,
+                                          fit.covariance, u)
+    X_PO = X_PO_prior @ error_transform(delta)
+    distances = problem.distances([problem.evaluate(
+        X_PO.inverse().GetAsMatrix4().T)])[0]
+    dropped = np.degrees(abs(float((shift - delta)[:3] @ u[:3])))
+    return dataclasses.replace(
+        fit, X_PO=X_PO, covariance=covariance, distances=distances,
+        converged=fit.converged and float(distances.max()) <= options.tolerance,
+        status=fit.status + f"; {dropped:.1f} deg of turn about the model's "
+        "axis left to the prior")
 
 
 def _retried(attempt, G_init, p_PC, R_init, t_init, index, options):

@@ -74,6 +74,14 @@ class RectifierOptions:
     # AcquisitionConfig.normal_sigma_deg); zero: the normals are the true
     # surface's (a CAD model, or the simulator's mesh).
     model_normal_sigma: float = 0.0
+    # "fast" with prior_covariance: leave the turn about the model's axis of
+    # revolution, when it has one (symmetry.revolution_twist: the can), to
+    # the prior. Contacts on a body of revolution cannot see that turn, but
+    # on a one-view model, whose normals are 10-60 deg off, the fit claims
+    # it; True: the fit's contacts are made blind to it
+    # (prior.without_direction), so the fit keeps vision's turn and its
+    # variance.
+    revolution_turn_from_prior: bool = False
     # An eigenvalue of the scaled Gauss-Newton matrix of the contacts below
     # this fraction of the largest marks an unobservable direction.
     unobservable_threshold: float = 1e-4

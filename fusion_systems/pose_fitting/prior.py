@@ -65,6 +65,49 @@ def pose_error(X_PO_from: RigidTransform, X_PO_to: RigidTransform) -> np.ndarray
     return np.concatenate([aa.angle() * aa.axis(), X.translation()])
 
 
+def blind_projection(u: np.ndarray) -> np.ndarray:
+    """Pi = I - u u~^T with u~ = [a; 0] / |a|^2, for the twist u = [a; v]
+    (in O, [w; v]) of a turn about an axis along a: a measurement Jacobian J
+    made blind to that turn is J Pi, for a measurement whose sensitivity to
+    it is an artefact (contacts or depth on a model of a body of revolution
+    whose normals are off claim its turn, which the true surface hides).
+    J Pi u = 0, and J Pi = J on every translation and on every turn about
+    an axis across a: a turn about a through O's origin becomes, for the
+    blind measurement, the translation it is beside the invisible turn.
+    (u~^T xi, the rotation's share along a, is the turn's coordinate.)"""
+    u = np.asarray(u, float)
+    dual = np.concatenate([u[:3], np.zeros(3)]) / float(u[:3] @ u[:3])
+    return np.eye(6) - np.outer(u, dual)
+
+
+def without_direction(P: np.ndarray, delta: np.ndarray, Sigma: np.ndarray,
+                      u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """A MAP fit's posterior (shift ``delta`` from the prior's mean,
+    covariance ``Sigma``; the prior's covariance ``P``) with its
+    measurement made blind along the twist ``u`` (:func:`blind_projection`):
+    its information dH = Sigma^-1 - P^-1 and information vector b = Sigma^-1
+    delta (dH = J^T J, b = J^T r for a linear one) become Pi^T dH Pi and
+    Pi^T b. Along u the posterior is then the prior: the coordinate
+    u^T P^-1 xi is neither shifted nor narrowed. Returns (delta, Sigma)."""
+    Pi = blind_projection(u)
+    H_prior, H_post = np.linalg.inv(P), np.linalg.inv(Sigma)
+    Sigma_blind = np.linalg.inv(H_prior + Pi.T @ (H_post - H_prior) @ Pi)
+    Sigma_blind = 0.5 * (Sigma_blind + Sigma_blind.T)
+    return Sigma_blind @ (Pi.T @ (H_post @ delta)), Sigma_blind
+
+
+def blind_covariance(R: np.ndarray, u: np.ndarray,
+                     free_variance: float) -> np.ndarray:
+    """A pose measurement's covariance ``R`` (on its error) made blind along
+    the twist ``u`` (:func:`blind_projection`): its information Pi^T R^-1
+    Pi, with ``free_variance`` (rad^2, large and finite, for a Kalman
+    update) on the turn's coordinate."""
+    Pi = blind_projection(u)
+    a = np.concatenate([u[:3], np.zeros(3)]) / float(u[:3] @ u[:3])
+    R_blind = np.linalg.inv(Pi.T @ np.linalg.inv(R) @ Pi
+                            + np.outer(a, a) / free_variance)
+    return 0.5 * (R_blind + R_blind.T)
+
 class PosePrior:
     """The Mahalanobis term 1/2 sigma^2 xi^T Sigma^-1 xi of the fast method's
     cost (its data terms are in metres^2: the contacts' noise sigma turns the

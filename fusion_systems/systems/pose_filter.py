@@ -14,6 +14,9 @@ from pydrake.systems.framework import LeafSystem
 from fusion_systems import hand
 from fusion_systems.grasping.phases import HOLDING, Phase
 from fusion_systems.pose_fitting import RectifierOptions, pose_error, rectify_pose
+from fusion_systems.pose_fitting.prior import (blind_covariance, error_transform,
+                                              without_direction)
+from fusion_systems.pose_fitting.symmetry import revolution_twist
 from fusion_systems.tracking.config import TrackingConfig
 from fusion_systems.tracking.filter import FilterState, PoseFilter, adjoint
 from fusion_systems.tracking.slip import slip_evidence
@@ -150,6 +153,10 @@ class PoseTrackingFilter(LeafSystem):
             motion_sigma=[config.motion_sigma_rad, config.motion_sigma_m],
             calibration_sigma=calibration_sigma, gate=config.vision_gate)
         self._points_O = np.asarray(model_points_O, float)
+        # The turn the shape cannot see (None: none, or not asked to).
+        self._revolution = (revolution_twist(self._points_O)
+                            if config.revolution_turn_from_recognitions
+                            else None)
         self._normals_O = np.asarray(model_normals_O, float)
         self._kin = kinematics
         self._X_WC = X_WC
@@ -314,6 +321,8 @@ class PoseTrackingFilter(LeafSystem):
         recognised = self._vision_recognised.Eval(context)[0] > 0.5
         if not recognised and not self._config.tracks_measure_rotation:
             R = _translation_only(R)
+        if not recognised and self._revolution is not None:
+            R = blind_covariance(R, self._revolution, _FREE)
         update = self._filter.update(belief, Z, R, X_OC=X_OC, force=slipping)
         if update.accepted:
             return (update.state, f"vision fused (NIS {update.nis:.1f})",
@@ -384,22 +393,29 @@ class PoseTrackingFilter(LeafSystem):
             return belief, f"contact fit failed ({error})", False, rejected
         if not fit.converged:
             return belief, f"contact fit not used ({fit.status})", False, rejected
+        X_PO, Sigma = fit.X_PO, fit.covariance
+        u = self._revolution
         if prior is None:
-            update = self._filter.update(belief, fit.X_PO, fit.covariance,
-                                         force=True)
+            if u is not None:
+                Sigma = blind_covariance(Sigma, u, _FREE)
+            update = self._filter.update(belief, X_PO, Sigma, force=True)
         else:
-            update = self._filter.condition(belief, fit.X_PO, fit.covariance)
+            if u is not None:
+                delta, Sigma = without_direction(
+                    prior, pose_error(belief.X_FO, X_PO), Sigma, u)
+                X_PO = belief.X_FO @ error_transform(delta)
+            update = self._filter.condition(belief, X_PO, Sigma)
         gate = self._config.slip.innovation_gate
         if update.nis <= gate or tactile_slip:
             return (update.state, f"contacts fused (NIS {update.nis:.1f})",
                     False, (0, None))
         count, X_last = rejected
         agrees = X_last is not None and np.all(
-            np.abs(pose_error(X_last, fit.X_PO)) < _FIT_AGREEMENT)
+            np.abs(pose_error(X_last, X_PO)) < _FIT_AGREEMENT)
         count = count + 1 if agrees else 1
         if count < CONSISTENT_FITS:
             return (belief, f"contact fit rejected (NIS {update.nis:.0f}, "
-                    f"{count} in a row)", False, (count, fit.X_PO))
+                    f"{count} in a row)", False, (count, X_PO))
         return (update.state, f"contacts fused (NIS {update.nis:.1f}): "
                 f"{count} fits agree the object moved", True, (0, None))
 

@@ -96,6 +96,17 @@ class TrackingConfig:
     # only; the rotation comes from recognitions and touch.
     tracks_measure_rotation: bool = True
 
+    # Whether the measurements that see only the object's shape (tracks
+    # that started from the filter's estimate, contact fits) leave the turn
+    # about the model's axis of revolution, when it has one
+    # (pose_fitting.symmetry.revolution_twist: the can), to the
+    # recognitions, which see it in the texture. Depth and contacts on a
+    # body of revolution cannot see that turn; on the one-view model, whose
+    # normals are 10-60 deg off, ICP and the contact fits claim it (README,
+    # "Tracking through manipulation"). True: they are made blind to it
+    # (pose_fitting.prior.blind_projection).
+    revolution_turn_from_recognitions: bool = False
+
     # The ICP tracker between recognitions.
     tracker: TrackerConfig = dataclasses.field(default_factory=TrackerConfig)
 
