@@ -76,8 +76,12 @@ def blind_projection(u: np.ndarray) -> np.ndarray:
     blind measurement, the translation it is beside the invisible turn.
     (u~^T xi, the rotation's share along a, is the turn's coordinate.)"""
     u = np.asarray(u, float)
-    dual = np.concatenate([u[:3], np.zeros(3)]) / float(u[:3] @ u[:3])
-    return np.eye(6) - np.outer(u, dual)
+    return np.eye(6) - np.outer(u, _turn_coordinate(u))
+
+
+def _turn_coordinate(u: np.ndarray) -> np.ndarray:
+    """u~ = [a; 0] / |a|^2 of the turn's twist u = [a; v]."""
+    return np.concatenate([u[:3], np.zeros(3)]) / float(u[:3] @ u[:3])
 
 
 def without_direction(P: np.ndarray, delta: np.ndarray, Sigma: np.ndarray,
@@ -103,10 +107,11 @@ def blind_covariance(R: np.ndarray, u: np.ndarray,
     Pi, with ``free_variance`` (rad^2, large and finite, for a Kalman
     update) on the turn's coordinate."""
     Pi = blind_projection(u)
-    a = np.concatenate([u[:3], np.zeros(3)]) / float(u[:3] @ u[:3])
+    turn = _turn_coordinate(np.asarray(u, float))
     R_blind = np.linalg.inv(Pi.T @ np.linalg.inv(R) @ Pi
-                            + np.outer(a, a) / free_variance)
+                            + np.outer(turn, turn) / free_variance)
     return 0.5 * (R_blind + R_blind.T)
+
 
 class PosePrior:
     """The Mahalanobis term 1/2 sigma^2 xi^T Sigma^-1 xi of the fast method's

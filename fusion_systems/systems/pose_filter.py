@@ -16,7 +16,8 @@ from fusion_systems.grasping.phases import HOLDING, Phase
 from fusion_systems.pose_fitting import RectifierOptions, pose_error, rectify_pose
 from fusion_systems.pose_fitting.prior import (blind_covariance, error_transform,
                                               without_direction)
-from fusion_systems.pose_fitting.symmetry import revolution_twist
+from fusion_systems.pose_fitting.model_index import model_index
+from fusion_systems.pose_fitting.symmetry import model_revolution_twist
 from fusion_systems.tracking.config import TrackingConfig
 from fusion_systems.tracking.filter import FilterState, PoseFilter, adjoint
 from fusion_systems.tracking.slip import slip_evidence
@@ -153,10 +154,6 @@ class PoseTrackingFilter(LeafSystem):
             motion_sigma=[config.motion_sigma_rad, config.motion_sigma_m],
             calibration_sigma=calibration_sigma, gate=config.vision_gate)
         self._points_O = np.asarray(model_points_O, float)
-        # The turn the shape cannot see (None: none, or not asked to).
-        self._revolution = (revolution_twist(self._points_O)
-                            if config.revolution_turn_from_recognitions
-                            else None)
         self._normals_O = np.asarray(model_normals_O, float)
         self._kin = kinematics
         self._X_WC = X_WC
@@ -164,6 +161,11 @@ class PoseTrackingFilter(LeafSystem):
         # Each model sample's own error: only a fit with a prior uses it.
         self._sigmas_O = (None if model_sigmas_O is None
                           else np.asarray(model_sigmas_O, float))
+        # The turn the shape cannot see (None: none, or not asked to), on
+        # the cached index the contact fits use (both filters share it).
+        self._revolution = (model_revolution_twist(model_index(
+            self._points_O, self._normals_O, self._sigmas_O))
+            if config.revolution_turn_from_recognitions else None)
         self._support_z_W = support_z_W
         self._palm = np.diag([config.palm_sigma_rad ** 2] * 3
                              + [config.palm_sigma_m ** 2] * 3)
