@@ -23,13 +23,13 @@ import json
 import os
 
 import numpy as np
-from pydrake.common import RandomGenerator
-from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
 from pydrake.systems.framework import EventStatus
 
+from fusion_systems.cli.arguments import (add_scenario_arguments,
+                                          check_json_path, loaded_scenario)
 from fusion_systems.pose_fitting import pose_error
-from fusion_systems.scenario import load_scenario
 from fusion_systems.station import MakeFusionStation
+from fusion_systems.trial import MakeSimulator
 
 
 def _turn_about(X_est, X_true, axis_O) -> float:
@@ -44,10 +44,8 @@ def trace(scenario, until: float | None = None) -> list[dict]:
         raise ValueError("filter_trace needs a scenario with tracking "
                          "enabled (tracking: {enabled: true})")
     diagram, handles = MakeFusionStation(scenario)
-    simulator = Simulator(diagram)
-    ApplySimulatorConfig(scenario.simulator_config, simulator)
+    simulator = MakeSimulator(diagram, scenario)
     context = simulator.get_mutable_context()
-    diagram.SetRandomContext(context, RandomGenerator(scenario.random_seed))
     fusion, tracker = handles.tracking.filter, handles.tracking.tracker
     filter_context = fusion.GetMyContextFromRoot(context)
     tracker_context = tracker.GetMyContextFromRoot(context)
@@ -127,23 +125,16 @@ def summarise(records: list[dict]) -> dict:
 
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--scenario_name", default="Push")
-    parser.add_argument("--scenario_text", default="")
-    parser.add_argument("--until", type=float, default=None,
-                        help="simulated seconds (default: the scenario's)")
+    add_scenario_arguments(parser, "Push")
     parser.add_argument("--json", default=None,
                         help="write the summary and the records here")
     args = parser.parse_args(argv)
     os.environ.setdefault("DRAKE_ALLOW_NETWORK", "meshcat")
-    if args.json and not os.path.isdir(os.path.dirname(args.json) or "."):
-        parser.error(f"--json {args.json}: its folder does not exist")
-    if args.until is not None and not args.until > 0:
-        parser.error(f"--until must be positive, got {args.until}")
+    check_json_path(parser, args.json)
+    scenario = loaded_scenario(parser, args)
     try:
-        scenario = load_scenario(scenario_name=args.scenario_name,
-                                 scenario_text=args.scenario_text)
         records = trace(scenario, args.until)
-    except (ValueError, FileNotFoundError) as error:
+    except ValueError as error:
         parser.error(str(error))
     summary = summarise(records)
     print(json.dumps(summary, indent=2))

@@ -12,6 +12,9 @@ returns a float for a single pose or a (T,) array for a stack:
   estimate to the model at the true pose (symmetry-aware), scored in one
   batched nearest-neighbour query for all samples.
 
+:func:`covariance_consistency` asks whether an estimator's covariances
+cover its errors (the normalised estimation error squared, NEES).
+
 :func:`poses_from_rows` turns logged ``[x, y, z, qw, qx, qy, qz]`` rows into
 such a stack.
 """
@@ -20,6 +23,7 @@ import numpy as np
 from pydrake.math import RigidTransform
 from scipy.spatial import cKDTree
 from scipy.spatial.transform import Rotation
+from scipy.stats import chi2
 
 from fusion_systems.pose_fitting.model_index import ModelIndex, plane_distances
 
@@ -161,3 +165,61 @@ def add_s(points_O, X_est, X_true, surface: ModelIndex | None = None):
         distances = plane_distances(flat, surface.points_O[index],
                                     surface.normals_O[index], surface.spacing)
     return _result(1e3 * distances.reshape(p.shape[:2]).mean(axis=1), single)
+
+
+# The share of a consistent estimator's errors inside its covariance's
+# 99 % ellipsoid (the NEES test of Bar-Shalom, Li and Kirubarajan 2001,
+# Sec. 5.4).
+CONSISTENCY_LEVEL = 0.99
+
+
+def _nees(errors: np.ndarray, covariances: np.ndarray) -> np.ndarray:
+    """e^T C^-1 e per sample ((T, k) errors, (T, k, k) covariances)."""
+    return np.einsum("ti,ti->t", errors,
+                     np.linalg.solve(covariances, errors[..., None])[..., 0])
+
+
+def covariance_consistency(errors, covariances) -> dict:
+    """How well covariances cover the errors they claim to describe.
+
+    Args:
+        errors: (T, 6) pose errors xi = [w; v] (rad, m) in the convention of
+            the covariances (for this project's: X_true = X_est exp(xi), in
+            O, ``pose_fitting.prior.pose_error(X_est, X_true)``).
+        covariances: (T, 6, 6) the estimator's covariance of each error.
+
+    Returns:
+        ``{"samples", "median_nees", "within_99_percent",
+        "rotation": {...}, "translation": {...}}``: the median NEES
+        e^T C^-1 e (a consistent estimator's is chi-square with 6 degrees of
+        freedom: median 5.35) and the share of samples inside the 99 %
+        ellipsoid (0.99 for a consistent one; far less: overconfident), and
+        the same for the rotation's and the translation's marginals (3
+        degrees of freedom: median 2.37), each with ``"consistent_median"``
+        beside it. Samples with a non-finite error or covariance are left
+        out; None without any.
+
+    Raises:
+        ValueError: shapes other than (T, 6) and (T, 6, 6).
+    """
+    e = np.asarray(errors, float)
+    C = np.asarray(covariances, float)
+    if e.ndim != 2 or e.shape[1] != 6 or C.shape != (len(e), 6, 6):
+        raise ValueError(f"errors must be (T, 6) and covariances (T, 6, 6), "
+                         f"got {e.shape} and {C.shape}")
+    finite = np.isfinite(e).all(axis=1) & np.isfinite(C).all(axis=(1, 2))
+    e, C = e[finite], 0.5 * (C[finite] + np.swapaxes(C[finite], 1, 2))
+    if not len(e):
+        return None
+
+    def part(block, dof):
+        nees = _nees(e[:, block], C[:, block, block])
+        return {"median_nees": round(float(np.median(nees)), 3),
+                "consistent_median": round(float(chi2.median(dof)), 2),
+                "within_99_percent": round(float(np.mean(
+                    nees <= chi2.ppf(CONSISTENCY_LEVEL, dof))), 3)}
+
+    out = {"samples": int(len(e)), **part(slice(0, 6), 6)}
+    out["rotation"] = part(slice(0, 3), 3)
+    out["translation"] = part(slice(3, 6), 3)
+    return out

@@ -135,13 +135,22 @@ def _errors(log: TrialLog, points_O, X_BO, surface, *,
     return errors
 
 
+def MakeSimulator(diagram, scenario: Scenario) -> Simulator:
+    """A Simulator of the station ``diagram`` with the scenario's simulator
+    config and its random context drawn from the scenario's seed (as every
+    trial runs)."""
+    simulator = Simulator(diagram)
+    ApplySimulatorConfig(scenario.simulator_config, simulator)
+    diagram.SetRandomContext(simulator.get_mutable_context(),
+                             RandomGenerator(scenario.random_seed))
+    return simulator
+
+
 def _simulate(diagram, scenario: Scenario, meshcat, duration) -> tuple:
     """Runs the station until ``SETTLE_TIME`` after the controller is done
     (or ``duration``); returns (context, timing, recording HTML)."""
-    simulator = Simulator(diagram)
-    ApplySimulatorConfig(scenario.simulator_config, simulator)
+    simulator = MakeSimulator(diagram, scenario)
     context = simulator.get_mutable_context()
-    diagram.SetRandomContext(context, RandomGenerator(scenario.random_seed))
     done_port = diagram.GetOutputPort("controller.done")
     if meshcat is not None:
         meshcat.StartRecording()

@@ -5,6 +5,8 @@ import argparse
 import json
 import os
 
+import yaml
+
 
 def object_names(parser: argparse.ArgumentParser, text: str, allowed, what: str) -> list[str]:
     """The comma-separated ``--objects`` list, each one of ``allowed``."""
@@ -28,3 +30,30 @@ def report(table: str, result: dict, path: str | None) -> None:
         with open(path, "w") as f:
             json.dump(result, f, indent=2)
         print(f"wrote {path}")
+
+
+def add_scenario_arguments(parser: argparse.ArgumentParser,
+                           default_name: str) -> None:
+    """``--scenario_name``, ``--scenario_text`` and ``--until`` (simulated
+    seconds) of a benchmark that runs one scenario."""
+    parser.add_argument("--scenario_name", default=default_name)
+    parser.add_argument("--scenario_text", default="")
+    parser.add_argument("--until", type=float, default=None,
+                        help="simulated seconds (default: the scenario's)")
+
+
+def loaded_scenario(parser: argparse.ArgumentParser, args):
+    """The scenario ``args`` name, after checking ``--until``; a YAML or
+    scenario error is one line from ``parser.error``."""
+    from fusion_systems.scenario import load_scenario
+
+    if args.until is not None and not args.until > 0:
+        parser.error(f"--until must be positive, got {args.until}")
+    try:
+        return load_scenario(scenario_name=args.scenario_name,
+                             scenario_text=args.scenario_text)
+    except yaml.YAMLError as error:
+        parser.error("--scenario_text is not YAML: "
+                     f"{str(error).splitlines()[0]}")
+    except (ValueError, RuntimeError, FileNotFoundError) as error:
+        parser.error(str(error).splitlines()[0])
