@@ -173,3 +173,36 @@ def test_tracks_leave_the_turn_about_a_cans_axis_to_the_recognitions(
         stamp += 0.1
     turn = np.degrees(pose_error(X_WO, memory.X_WO)[2])
     assert turn == pytest.approx(4.0, abs=1.0)
+
+
+def _held_belief(palm_error_state):
+    """The belief after 30 frames of an object held still in a still hand
+    (transport phase), the palm 0.3 m off W's origin."""
+    system, simulator = _filter(palm_error_state=palm_error_state)
+    context = simulator.get_mutable_context()
+    X_WP = RigidTransform(RollPitchYaw(0.0, 0.0, 0.5), [0.3, 0.1, 0.2])
+    system.GetInputPort("X_WP").FixValue(context, X_WP)
+    system.GetInputPort("phase").FixValue(context, Phase.TRANSPORT)
+    stamp = 0.0
+    for _ in range(30):
+        memory = _frame(system, simulator, X_WO, True, stamp)
+        stamp += 0.1
+    return memory, X_WP
+
+
+def test_a_held_objects_belief_keeps_the_palms_error_with_the_palm_state():
+    """Carried into the palm frame, every frame holds the same error of the
+    arm's kinematic model: with ``palm_error_state`` the belief's X_PO keeps
+    that error's share (3 mm per axis), which frames of a still hand
+    cannot average away; without it, they do. Either way the pose in W
+    is the camera's."""
+    with_state, X_WP = _held_belief(True)
+    without, _ = _held_belief(False)
+    for memory in (with_state, without):
+        assert memory.belief.frame == "P"
+        assert memory.status.startswith("vision fused"), memory.status
+        assert np.linalg.norm(pose_error(memory.X_WO, X_WO)[3:]) < 1e-4
+    assert with_state.belief.covariance.shape == (18, 18)
+    gained = (with_state.belief.pose_covariance
+              - without.belief.pose_covariance)[3:, 3:]
+    assert np.linalg.eigvalsh(gained).min() > 0.002 ** 2

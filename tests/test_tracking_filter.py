@@ -6,10 +6,13 @@ import pytest
 from pydrake.math import RigidTransform, RollPitchYaw
 
 from fusion_systems.pose_fitting import error_transform, pose_error
+from fusion_systems.metrics import covariance_consistency
 from fusion_systems.tracking import PoseFilter, SlipConfig, slip_evidence
+from fusion_systems.tracking.filter import adjoint
 
 SIGMA = np.diag([np.radians(2.0) ** 2] * 3 + [0.004 ** 2] * 3)
 X_TRUE = RigidTransform(RollPitchYaw(0.1, -0.2, 0.3), [0.1, 0.02, -0.05])
+chi2_median_6 = 5.35
 
 
 def _filter(**kwargs):
@@ -128,6 +131,80 @@ def test_frame_change_keeps_the_pose_in_W():
     np.testing.assert_allclose((X_WP @ in_palm.X_FO).GetAsMatrix4(),
                                X_TRUE.GetAsMatrix4(), atol=1e-12)
     np.testing.assert_array_equal(in_palm.covariance, state.covariance)
+
+
+def _held_hold(f, rng, *, palm_state: bool, frames: int = 40):
+    """One hold: the object still in the palm while the arm carries it past
+    a camera whose calibration is off by delta and whose palm pose the
+    robot believes off by a constant eps; the filter's error on X_PO at
+    the end and its covariance."""
+    calibration = np.diag([np.radians(0.2) ** 2] * 3 + [0.002 ** 2] * 3)
+    palm = np.diag([np.radians(0.5) ** 2] * 3 + [0.003 ** 2] * 3)
+    R = np.diag([np.radians(1.0) ** 2] * 3 + [0.002 ** 2] * 3)
+    delta = np.linalg.cholesky(calibration) @ rng.standard_normal(6)
+    eps = np.linalg.cholesky(palm) @ rng.standard_normal(6)
+    X_WC_true = RigidTransform(RollPitchYaw(-2.2, 0.0, 1.6), [1.2, 0.0, 0.7])
+    X_WC = X_WC_true @ error_transform(delta).inverse()
+    state = f.initial("P")
+    for k in range(frames):
+        s = k / frames
+        X_WP = RigidTransform(RollPitchYaw(0.0, 0.4 * s, 1.2 * s - 0.6),
+                              [0.45 + 0.1 * s, 0.3 * s - 0.15, 0.25 + 0.1 * s])
+        X_WO_true = X_WP @ error_transform(eps) @ X_TRUE
+        noise = error_transform(np.linalg.cholesky(R) @ rng.standard_normal(6))
+        Z_WO = X_WC @ X_WC_true.inverse() @ X_WO_true @ noise.inverse()
+        Z = X_WP.inverse() @ Z_WO
+        A = adjoint(Z.inverse())
+        state = f.predict(state, 0.1 * k)
+        state = f.update(state, Z, R if palm_state else R + A @ palm @ A.T,
+                         X_OC=Z_WO.inverse() @ X_WC, through_palm=True,
+                         force=True).state
+    return pose_error(state.X_FO, X_TRUE), state.pose_covariance
+
+
+@pytest.mark.parametrize("palm_state", [True, False])
+def test_a_palm_error_the_frames_share_is_not_averaged_away(palm_state):
+    """With the palm state the belief's covariance covers its error over
+    many holds (NEES inside the 99 % ellipsoid as often as chi-square
+    says); taken as new noise in every frame, the arm's constant error
+    averages away and the belief claims more than it knows."""
+    # A calibration error a tenth of the station's: at 2 deg and 1 m from
+    # the camera the first-order update is itself overconfident (median
+    # NEES 11.7 over 40 frames without any palm error), which would hide
+    # what this tests.
+    f = _filter(motion_sigma=[0.0, 0.0], gate=None,
+                calibration_sigma=[np.radians(0.2), 0.002],
+                palm_sigma=[np.radians(0.5), 0.003] if palm_state else None)
+    rng = np.random.default_rng(3)
+    runs = [_held_hold(f, rng, palm_state=palm_state) for _ in range(200)]
+    scores = covariance_consistency(np.array([e for e, _ in runs]),
+                                    np.array([C for _, C in runs]))
+    if palm_state:
+        # 200 holds: the 99 % share within 3 binomial sds (0.7 % each).
+        assert scores["within_99_percent"] >= 0.97, scores
+        assert scores["median_nees"] < 2 * chi2_median_6
+    else:
+        assert scores["within_99_percent"] < 0.9, scores
+
+
+def test_a_round_trip_into_the_palm_and_back_keeps_the_belief():
+    f = _filter(palm_sigma=[np.radians(0.5), 0.003])
+    X_OC = RigidTransform(RollPitchYaw(np.pi, 0, 0), [0.0, 0.0, 0.8])
+    state = f.update(f.initial("W"), X_TRUE, SIGMA, X_OC=X_OC).state
+    X_WP = RigidTransform(RollPitchYaw(0.3, 0.0, 1.0), [0.4, 0.1, 0.3])
+    in_palm = f.change_frame(state, X_WP.inverse(), "P")
+    assert in_palm.covariance.shape == (18, 18)
+    # In P the pose's error holds the palm's: it is wider there.
+    assert np.all(np.linalg.eigvalsh(
+        in_palm.pose_covariance - state.pose_covariance) > -1e-15)
+    assert np.trace(in_palm.pose_covariance) > np.trace(state.pose_covariance)
+    back = f.change_frame(in_palm, X_WP, "W")
+    np.testing.assert_allclose(back.X_FO.GetAsMatrix4(), X_TRUE.GetAsMatrix4(),
+                               atol=1e-12)
+    np.testing.assert_allclose(back.covariance[:12, :12],
+                               state.covariance[:12, :12], atol=1e-15)
+    with pytest.raises(ValueError, match="palm_sigma"):
+        _filter(palm_sigma=[np.nan, 0.003])
 
 
 def test_bad_inputs_are_refused():

@@ -152,7 +152,9 @@ class PoseTrackingFilter(LeafSystem):
         self._config = config
         self._filter = PoseFilter(
             motion_sigma=[config.motion_sigma_rad, config.motion_sigma_m],
-            calibration_sigma=calibration_sigma, gate=config.vision_gate)
+            calibration_sigma=calibration_sigma, gate=config.vision_gate,
+            palm_sigma=([config.palm_sigma_rad, config.palm_sigma_m]
+                        if config.palm_error_state else None))
         self._points_O = np.asarray(model_points_O, float)
         self._normals_O = np.asarray(model_normals_O, float)
         self._kin = kinematics
@@ -238,9 +240,9 @@ class PoseTrackingFilter(LeafSystem):
         held = phase in HOLDING
         belief = m.belief
         if held and belief.frame == "W":
-            belief = PoseFilter.change_frame(belief, X_WP.inverse(), "P")
+            belief = self._filter.change_frame(belief, X_WP.inverse(), "P")
         elif not held and belief.frame == "P":
-            belief = PoseFilter.change_frame(belief, X_WP, "W")
+            belief = self._filter.change_frame(belief, X_WP, "W")
         notes = []
         mask = self._valid.Eval(context) > 0.5
         p_SC, evidence, kinds = self._slip(
@@ -286,8 +288,7 @@ class PoseTrackingFilter(LeafSystem):
                 slip_until = t + self._config.slip.hold_s
                 slipping = True
                 kinds = kinds[:2] + (1,)
-        X_WO = m.X_WO if belief.X_FO is None else (
-            X_WP @ belief.X_FO if belief.frame == "P" else belief.X_FO)
+        X_WO = m.X_WO if belief.X_FO is None else self._X_WO(belief, X_WP)
         state.get_mutable_abstract_state(self._state).set_value(FilterMemory(
             belief=belief, X_WO=X_WO,
             status="; ".join(notes) if notes else "predicting",
@@ -317,15 +318,15 @@ class PoseTrackingFilter(LeafSystem):
         if belief.frame == "P":
             # Carried into P through the palm pose the robot believes.
             Z = X_WP.inverse() @ Z_WO
-            A = adjoint(Z.inverse())
-            R = R + A @ self._palm @ A.T
+            R = self._with_palm(R, Z)
         R = 0.5 * (R + R.T)
         recognised = self._vision_recognised.Eval(context)[0] > 0.5
         if not recognised and not self._config.tracks_measure_rotation:
             R = _translation_only(R)
         if not recognised and self._revolution is not None:
             R = blind_covariance(R, self._revolution, _FREE)
-        update = self._filter.update(belief, Z, R, X_OC=X_OC, force=slipping)
+        update = self._filter.update(belief, Z, R, X_OC=X_OC, force=slipping,
+                                     through_palm=belief.frame == "P")
         if update.accepted:
             return (update.state, f"vision fused (NIS {update.nis:.1f})",
                     (0, None) if recognised else recognitions)
@@ -341,7 +342,8 @@ class PoseTrackingFilter(LeafSystem):
             return (belief, f"{note}, {count} recognitions in a row",
                     (count, (Z, R, belief.frame)))
         widened = self._filter.widened(belief, update.innovation)
-        update = self._filter.update(widened, Z, R, X_OC=X_OC, force=True)
+        update = self._filter.update(widened, Z, R, X_OC=X_OC, force=True,
+                                     through_palm=belief.frame == "P")
         return (update.state, f"vision fused (NIS {update.nis:.1f}): {count} "
                 "recognitions agree the estimate is wrong", (0, None))
 
@@ -350,7 +352,7 @@ class PoseTrackingFilter(LeafSystem):
         if self._support_z_W is None:
             return belief
         X_WF = X_WP if belief.frame == "P" else RigidTransform()
-        X_WO = X_WF @ belief.X_FO
+        X_WO = self._X_WO(belief, X_WP)
         R_WO = RotationMatrix.MakeZRotation(
             RollPitchYaw(X_WO.rotation()).yaw_angle())
         z = (R_WO.matrix() @ self._points_O.T)[2]
@@ -363,10 +365,28 @@ class PoseTrackingFilter(LeafSystem):
         B = np.kron(np.eye(2), X_WO.rotation().matrix())  # xi_W = B xi_O
         R = B.T @ Sigma_W @ B
         if belief.frame == "P":
-            A = adjoint(Z.inverse())
-            R = R + A @ self._palm @ A.T
-        update = self._filter.update(belief, Z, 0.5 * (R + R.T), force=True)
+            R = self._with_palm(R, Z)
+        update = self._filter.update(belief, Z, 0.5 * (R + R.T), force=True,
+                                     through_palm=belief.frame == "P")
         return update.state
+
+    def _X_WO(self, belief: FilterState, X_WP) -> RigidTransform:
+        """The belief's pose in W (in P: through the believed palm pose and
+        the palm state's estimate of its error)."""
+        if belief.frame != "P":
+            return belief.X_FO
+        if self._filter.has_palm_state:
+            X_WP = X_WP @ error_transform(belief.palm_error)
+        return X_WP @ belief.X_FO
+
+    def _with_palm(self, R: np.ndarray, Z_PO: RigidTransform) -> np.ndarray:
+        """A measurement carried into P through the believed palm pose:
+        without the palm state its covariance takes the palm's in as new
+        noise; with it, the filter's palm state holds that error."""
+        if self._filter.has_palm_state:
+            return R
+        A = adjoint(Z_PO.inverse())
+        return R + A @ self._palm @ A.T
 
     def _fuse_contacts(self, context, belief: FilterState, mask,
                        tactile_slip: bool, rejected):

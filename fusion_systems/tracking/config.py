@@ -43,6 +43,13 @@ class TrackingConfig:
     palm_sigma_m: float = 0.003
     palm_sigma_rad: float = math.radians(0.5)
 
+    # Whether the palm pose's error is a state of the filter while it holds
+    # the object (a bias the frames share, as the camera calibration's,
+    # drawn anew at each grasp and constant over the hold), instead of new
+    # noise on every vision frame carried into the palm frame, which lets
+    # a hold's frames average the arm's error away.
+    palm_error_state: bool = False
+
     # Until the object is lifted it stands upright on the table, whose
     # height the robot believes to the kinematic model's 0.5 mm (the
     # rectifier's support plane): a measurement of its height and tilt.
