@@ -43,7 +43,7 @@ test: setup
 	DRAKE_ALLOW_NETWORK=meshcat $(PY) -m pytest -q -ra -n auto --maxprocesses 4 --dist worksteal
 
 # Every number and figure README.md quotes, from the JSON these write (about
-# eighteen hours on 2 cores: the three 50-trial can sweeps and the 25-trial
+# nineteen hours on 2 cores: the three 50-trial can sweeps and the 25-trial
 # sweeps over the objects, plain, with the probe, with one model error in
 # the fit, with each sample's own, with the model's normal error and with
 # both, about one to two hours each).
@@ -79,6 +79,9 @@ results: setup
 	for run in "Push 0 push" "Slip 0 slip" "Regrip 0 regrip" "Push 1 push_seed1" "Push 2 push_seed2" "Slip 1 slip_seed1"; do set -- $$run; \
 	  $(RUN) --scenario_name $$1 --scenario_text "{random_seed: $$2, tracking: {revolution_turn_from_recognitions: true}}" --out $(RESULTS)/$$3_revolution; done
 	DRAKE_ALLOW_NETWORK=meshcat $(PY) benchmarks/filter_trace.py --scenario_text '{random_seed: 1, tracking: {revolution_turn_from_recognitions: true}}' --until 12.5 --json $(RESULTS)/filter_trace_push1_revolution.json
+	for run in "Push 0 push" "Slip 0 slip" "Regrip 0 regrip" "Push 1 push_seed1" "Push 2 push_seed2" "Slip 1 slip_seed1"; do set -- $$run; \
+	  $(RUN) --scenario_name $$1 --scenario_text "{random_seed: $$2, tracking: {palm_error_state: true}}" --out $(RESULTS)/$$3_palm_state; \
+	  DRAKE_ALLOW_NETWORK=meshcat $(PY) benchmarks/consistency.py --scenario_name $$1 --scenario_text "{random_seed: $$2, tracking: {palm_error_state: true}}" --json $(RESULTS)/consistency_$$3_palm_state.json; done
 	for run in "Default 0 default" "Push 0 push" "Slip 0 slip" "Regrip 0 regrip" "Push 1 push_seed1" "Push 2 push_seed2" "Slip 1 slip_seed1"; do set -- $$run; \
 	  DRAKE_ALLOW_NETWORK=meshcat $(PY) benchmarks/consistency.py --scenario_name $$1 --scenario_text "{random_seed: $$2}" --json $(RESULTS)/consistency_$$3.json; done
 	DRAKE_ALLOW_NETWORK=meshcat $(PY) benchmarks/consistency.py --scenario_text '{random_seed: 1, tracking: {revolution_turn_from_recognitions: true}}' --json $(RESULTS)/consistency_push_seed1_revolution.json

@@ -283,8 +283,9 @@ def seeds_table(results: Path) -> None:
     median / maximum translation and median rotation over the hold, beside
     the same run with contact-only fits, with re-anchoring on agreeing
     recognitions (and how often each filter re-anchored), with tracks
-    taken for their translation only and with the shape's measurements
-    blind to the turn about the can's axis, and where the can was placed
+    taken for their translation only, with the shape's measurements
+    blind to the turn about the can's axis and with the palm's error as a
+    filter state, and where the can was placed
     with the rectifier and with the filter driving."""
 
     def load(name):
@@ -325,19 +326,23 @@ def seeds_table(results: Path) -> None:
             f"{re_anchored(again, 'fused')} | "
             f"{estimate(load(name + '_translation_tracks'), 'fused')} | "
             f"{estimate(load(name + '_revolution'), 'fused')} | "
+            f"{estimate(load(name + '_palm_state'), 'fused')} | "
             f"{estimate(summary, 'vision_only')} | "
             f"{re_anchored(again, 'vision_only')} | "
             f"{estimate(load(name + '_translation_tracks'), 'vision_only')} | "
             f"{estimate(load(name + '_revolution'), 'vision_only')} | "
+            f"{estimate(load(name + '_palm_state'), 'vision_only')} | "
             f"{estimate(summary, 'touch_only')} | "
             f"{placed(summary)} / {placed(load(name + '_filter_drives'))} |")
     _print_table(["run", "true in-hand motion", "fused (filter)",
                   "fused, contact-only fits", "fused, re-anchoring",
                   "fused, tracks for translation only",
-                  "fused, blind to the axial turn", "vision only",
+                  "fused, blind to the axial turn",
+                  "fused, the palm's error a state", "vision only",
                   "vision only, re-anchoring",
                   "vision only, tracks for translation only",
-                  "vision only, blind to the axial turn", "touch only",
+                  "vision only, blind to the axial turn",
+                  "vision only, the palm's error a state", "touch only",
                   "placed (rectifier / filter driving)"], rows)
 
 

@@ -46,6 +46,7 @@ def test_seeds_table_puts_each_run_s_variants_on_one_row(tmp_path, capsys):
     for name, fused in (("push_seed1", 4.5), ("push_seed1_contact_only_fits",
                                               8.9),
                         ("push_seed1_re_anchor", 5.8),
+                        ("push_seed1_palm_state", 3.3),
                         ("push_seed1_filter_drives", 6.1)):
         summary = _summary(fused)
         summary["success"] = name.endswith("drives")
@@ -58,5 +59,7 @@ def test_seeds_table_puts_each_run_s_variants_on_one_row(tmp_path, capsys):
     assert rows == [
         "| push_seed1 | 2.4 mm, 1.2° | 4.50 / 10.0 mm, 4.0° | "
         "8.90 / 10.0 mm, 4.0° | 5.80 / 10.0 mm, 4.0° (2 re-anchors) | – | – | "
+        "3.30 / 10.0 mm, 4.0° | "
         "12.00 / 10.0 mm, 4.0° | 12.00 / 10.0 mm, 4.0° (1 re-anchors) | – | – | "
+        "12.00 / 10.0 mm, 4.0° | "
         "5.60 / 10.0 mm, 4.0° | 4.2 mm, miss / 4.2 mm, success |"]
