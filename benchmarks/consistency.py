@@ -16,8 +16,9 @@ published with the covariance it published beside it:
   the camera calibration's, ``vision.uncertainty.calibration_covariance``);
 - with tracking on, ``fused_filter`` and ``vision_only_filter``: every tick
   of each tracking filter that changed its belief, in W (while the object
-  is held, its covariance on X_PO plus the palm pose's, the filter's own
-  ``palm_sigma``) and, while held, ``..._in_palm``: its X_PO against the
+  is held, its covariance on X_PO plus the palm pose's: the filter's own
+  ``palm_sigma``, or with ``palm_error_state`` its palm state's) and,
+  while held, ``..._in_palm``: its X_PO against the
   object's true pose in the true palm frame, with its X_PO covariance.
 
 For each stream: ``metrics.covariance_consistency`` (median NEES and the
@@ -36,7 +37,6 @@ import argparse
 import os
 
 import numpy as np
-from pydrake.math import RigidTransform
 from pydrake.systems.framework import EventStatus
 from scipy.stats import chi2
 
@@ -127,7 +127,13 @@ class _Recorder:
                 self._add(f"{name}_in_palm", belief.X_FO,
                           X_WP_true.inverse() @ X_WO_true, covariance)
                 A = adjoint(belief.X_FO.inverse())
-                covariance = covariance + A @ self._palm_covariance @ A.T
+                if len(belief.covariance) == 18:
+                    # The palm state's own (posterior) covariance and its
+                    # correlation with the pose: xi_W = xi + Ad(X_OP) eps.
+                    T = np.hstack([np.eye(6), np.zeros((6, 6)), A])
+                    covariance = T @ belief.covariance @ T.T
+                else:
+                    covariance = covariance + A @ self._palm_covariance @ A.T
             self._add(name, memory.X_WO, X_WO_true, covariance)
         return EventStatus.Succeeded()
 
