@@ -334,14 +334,13 @@ class PoseFilter:
         with eps drawn anew from the palm's prior (a new grasp); back into W
         the palm's estimate is applied, X_WO = X_WP exp(eps) X_PO, and the
         error becomes xi + Ad(X_OP) eps, with the palm state then unused."""
+        if self._palm is not None and frame == "P":
+            state = self._fresh_palm(state)
         if self._palm is None or state.X_FO is None:
             X_FO = None if state.X_FO is None else X_NF @ state.X_FO
-            if self._palm is not None and frame == "P":
-                state = self._fresh_palm(state)
             return dataclasses.replace(state, X_FO=X_FO, frame=frame)
         T = np.eye(self._n)
         if frame == "P":
-            state = self._fresh_palm(state)
             X_FO = X_NF @ state.X_FO
             T[_POSE, _PALM] = -adjoint(X_FO.inverse())
         else:
