@@ -46,7 +46,7 @@ from fusion_systems.cli.arguments import (add_scenario_arguments,
                                           report)
 from fusion_systems.metrics import CONSISTENCY_LEVEL, covariance_consistency
 from fusion_systems.pose_fitting.model_index import model_index
-from fusion_systems.pose_fitting.prior import pose_error
+from fusion_systems.pose_fitting.prior import pose_error, turn_coordinate
 from fusion_systems.pose_fitting.symmetry import model_revolution_twist
 from fusion_systems.station import MakeFusionStation
 from fusion_systems.trial import MakeSimulator
@@ -164,7 +164,7 @@ def turn_consistency(errors: np.ndarray, covariances: np.ndarray,
     its coordinate a.w / |a|^2 of an error [w; v]): the median of its
     absolute error and of its standard deviation (deg), and the share of
     samples within the turn's 99 % interval."""
-    u = np.concatenate([twist[:3], np.zeros(3)]) / float(twist[:3] @ twist[:3])
+    u = turn_coordinate(twist)
     turn = errors @ u
     variance = np.einsum("i,tij,j->t", u, covariances, u)
     return {"median_abs_error_deg": round(float(np.degrees(

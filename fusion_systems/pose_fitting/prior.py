@@ -76,11 +76,12 @@ def blind_projection(u: np.ndarray) -> np.ndarray:
     blind measurement, the translation it is beside the invisible turn.
     (u~^T xi, the rotation's share along a, is the turn's coordinate.)"""
     u = np.asarray(u, float)
-    return np.eye(6) - np.outer(u, _turn_coordinate(u))
+    return np.eye(6) - np.outer(u, turn_coordinate(u))
 
 
-def _turn_coordinate(u: np.ndarray) -> np.ndarray:
-    """u~ = [a; 0] / |a|^2 of the turn's twist u = [a; v]."""
+def turn_coordinate(u: np.ndarray) -> np.ndarray:
+    """u~ = [a; 0] / |a|^2 of the turn's twist u = [a; v]: u~^T xi is an
+    error xi's turn about the axis (rad)."""
     return np.concatenate([u[:3], np.zeros(3)]) / float(u[:3] @ u[:3])
 
 
@@ -107,7 +108,7 @@ def blind_covariance(R: np.ndarray, u: np.ndarray,
     Pi, with ``free_variance`` (rad^2, large and finite, for a Kalman
     update) on the turn's coordinate."""
     Pi = blind_projection(u)
-    turn = _turn_coordinate(np.asarray(u, float))
+    turn = turn_coordinate(np.asarray(u, float))
     R_blind = np.linalg.inv(Pi.T @ np.linalg.inv(R) @ Pi
                             + np.outer(turn, turn) / free_variance)
     return 0.5 * (R_blind + R_blind.T)
