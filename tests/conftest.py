@@ -31,6 +31,16 @@ def load_module(path, name: str):
     return module
 
 
+def assert_one_line_error(main, argv, named: str, capsys) -> None:
+    """A script's ``main(argv)`` refuses bad input with status 2 and one
+    line (no traceback) that names ``named``."""
+    with pytest.raises(SystemExit) as exit_:
+        main(argv)
+    assert exit_.value.code == 2
+    error = capsys.readouterr().err.strip().splitlines()[-1]
+    assert named in error and "Traceback" not in error
+
+
 def box_model(n=20000, sides=(0.06, 0.04, 0.10), seed=0):
     """Samples of a box (six planar faces) centred on O, and their normals."""
     rng = np.random.default_rng(seed)

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from scipy.stats import chi2
 
-from conftest import load_module
+from conftest import assert_one_line_error, load_module
 from fusion_systems.metrics import covariance_consistency
 from fusion_systems.paths import PROJECT_ROOT
 from fusion_systems.scenario import load_scenario
@@ -92,12 +92,9 @@ def test_the_benchmark_scores_each_stream_of_a_tracking_station():
 @pytest.mark.parametrize("argv, named", [
     (["--scenario_name", "Nope"], "'Nope'"),
     (["--until", "0"], "--until"),
-    (["--scenario_text", "{random_seed: 0}}"], "not YAML"),
+    (["--scenario_text", "{random_seed: 0}}"],
+     "YAML syntax error in --scenario_text, line 1, column 17"),
     (["--json", "/no/such/folder/c.json"], "/no/such/folder"),
 ])
 def test_bad_input_is_one_line_and_status_2_before_the_run(argv, named, capsys):
-    with pytest.raises(SystemExit) as exit_:
-        _module().main(argv)
-    assert exit_.value.code == 2
-    error = capsys.readouterr().err.strip().splitlines()[-1]
-    assert named in error and "Traceback" not in error
+    assert_one_line_error(_module().main, argv, named, capsys)

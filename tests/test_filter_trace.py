@@ -3,7 +3,7 @@ each measurement, and refuses bad input before the run."""
 
 import pytest
 
-from conftest import load_module
+from conftest import assert_one_line_error, load_module
 from fusion_systems.paths import PROJECT_ROOT
 from fusion_systems.scenario import load_scenario
 
@@ -38,8 +38,4 @@ def test_the_trace_holds_the_camera_frames_the_filter_took_in():
     (["--json", "/no/such/folder/trace.json"], "/no/such/folder"),
 ])
 def test_bad_input_is_one_line_and_status_2_before_the_run(argv, named, capsys):
-    with pytest.raises(SystemExit) as exit_:
-        _module().main(argv)
-    assert exit_.value.code == 2
-    error = capsys.readouterr().err.strip().splitlines()[-1]
-    assert named in error and "Traceback" not in error
+    assert_one_line_error(_module().main, argv, named, capsys)

@@ -3,7 +3,7 @@ rectifier as it found it."""
 
 import pytest
 
-from conftest import load_module
+from conftest import assert_one_line_error, load_module
 from fusion_systems.paths import PROJECT_ROOT
 import fusion_systems.systems.pose_rectifier as pose_rectifier
 
@@ -32,8 +32,4 @@ def test_the_trace_holds_each_grasps_first_fit_and_its_refits():
 ])
 def test_bad_input_is_one_line_and_status_2_before_the_run(argv, named, capsys):
     trace = load_module(PROJECT_ROOT / "benchmarks" / "fit_trace.py", "fit_trace")
-    with pytest.raises(SystemExit) as exit_:
-        trace.main(argv)
-    assert exit_.value.code == 2
-    error = capsys.readouterr().err.strip().splitlines()[-1]
-    assert named in error and "Traceback" not in error
+    assert_one_line_error(trace.main, argv, named, capsys)

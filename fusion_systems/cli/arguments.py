@@ -53,7 +53,22 @@ def loaded_scenario(parser: argparse.ArgumentParser, args):
         return load_scenario(scenario_name=args.scenario_name,
                              scenario_text=args.scenario_text)
     except yaml.YAMLError as error:
-        parser.error("--scenario_text is not YAML: "
-                     f"{str(error).splitlines()[0]}")
+        parser.error(yaml_message(error))
     except (ValueError, RuntimeError, FileNotFoundError) as error:
         parser.error(str(error).splitlines()[0])
+
+
+def yaml_message(error: yaml.YAMLError) -> str:
+    """One line for a YAML error: where (``--scenario_text`` or the file),
+    the line and column, and the problem."""
+    mark = getattr(error, "problem_mark", None)
+    if mark is None:
+        return f"YAML error: {error}"
+    where = "--scenario_text" if mark.name.startswith("<") else mark.name
+    message = (f"YAML syntax error in {where}, line {mark.line + 1}, column "
+               f"{mark.column + 1}: {error.problem}")
+    context = getattr(error, "context_mark", None)
+    if context is not None:
+        message += (f" ({error.context} from line {context.line + 1}, column "
+                    f"{context.column + 1})")
+    return message

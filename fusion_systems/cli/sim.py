@@ -38,6 +38,7 @@ from pathlib import Path
 
 import yaml
 
+from fusion_systems.cli.arguments import yaml_message
 from fusion_systems.paths import SCENARIOS_DIR
 
 # fusion_systems.scenario (and so pydrake, ~400 MB) is imported only where a
@@ -196,20 +197,6 @@ def _sweep(args) -> int:
     return 0
 
 
-def _yaml_message(error: yaml.YAMLError) -> str:
-    mark = getattr(error, "problem_mark", None)
-    if mark is None:
-        return f"YAML error: {error}"
-    where = "--scenario_text" if mark.name.startswith("<") else mark.name
-    message = (f"YAML syntax error in {where}, line {mark.line + 1}, column "
-               f"{mark.column + 1}: {error.problem}")
-    context = getattr(error, "context_mark", None)
-    if context is not None:
-        message += (f" ({error.context} from line {context.line + 1}, column "
-                    f"{context.column + 1})")
-    return message
-
-
 def _parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="fusion-sim", description=__doc__.split("\n\n")[0])
@@ -262,7 +249,7 @@ def main(argv=None) -> int:
     try:
         return args.handler(args)
     except yaml.YAMLError as error:
-        message, status = _yaml_message(error), EXIT_BAD_INPUT
+        message, status = yaml_message(error), EXIT_BAD_INPUT
     except (ValueError, OSError) as error:
         message, status = str(error), EXIT_BAD_INPUT
     except _Interrupted as error:
