@@ -51,6 +51,10 @@ test: setup
 RUN := DRAKE_ALLOW_NETWORK=meshcat $(VENV)/bin/fusion-sim run
 # The oracle world's 12 N push at the can's top (README, "Tracking").
 IDEAL_PUSH := disturbance: {enabled: true, start_after: 0.5, duration: 0.15, force_W: [0, 12, 0], p_BoBq_B: [0, 0, 0.11]}
+# Push's push at 15 N instead of 10 (README, "Placing from the latest estimate").
+SHOVE := disturbance: {force_W: [0.0, 15.0, 0.0]}
+FILTER_DRIVES := tracking: {drives_controller: true}
+LATEST := controller: {place_from_latest: true}
 results: setup
 	$(RUN) --out $(RESULTS)/default
 	$(RUN) --scenario_name Ideal --out $(RESULTS)/ideal
@@ -85,6 +89,14 @@ results: setup
 	for run in "Default 0 default" "Push 0 push" "Slip 0 slip" "Regrip 0 regrip" "Push 1 push_seed1" "Push 2 push_seed2" "Slip 1 slip_seed1"; do set -- $$run; \
 	  DRAKE_ALLOW_NETWORK=meshcat $(PY) benchmarks/consistency.py --scenario_name $$1 --scenario_text "{random_seed: $$2}" --json $(RESULTS)/consistency_$$3.json; done
 	DRAKE_ALLOW_NETWORK=meshcat $(PY) benchmarks/consistency.py --scenario_text '{random_seed: 1, tracking: {revolution_turn_from_recognitions: true}}' --json $(RESULTS)/consistency_push_seed1_revolution.json
+	for run in "Push 0 push" "Slip 0 slip" "Regrip 0 regrip" "Push 1 push_seed1" "Push 2 push_seed2" "Slip 1 slip_seed1"; do set -- $$run; \
+	  $(RUN) --scenario_name $$1 --scenario_text "{random_seed: $$2, $(LATEST)}" --out $(RESULTS)/$$3_place_from_latest; \
+	  $(RUN) --scenario_name $$1 --scenario_text "{random_seed: $$2, $(LATEST), $(FILTER_DRIVES)}" --out $(RESULTS)/$$3_filter_drives_place_from_latest; done
+	for seed in 0 1 2; do \
+	  $(RUN) --scenario_name Push --scenario_text "{random_seed: $$seed, $(SHOVE)}" --out $(RESULTS)/shove_seed$$seed; \
+	  $(RUN) --scenario_name Push --scenario_text "{random_seed: $$seed, $(SHOVE), $(LATEST)}" --out $(RESULTS)/shove_seed$${seed}_place_from_latest; \
+	  $(RUN) --scenario_name Push --scenario_text "{random_seed: $$seed, $(SHOVE), $(FILTER_DRIVES)}" --out $(RESULTS)/shove_seed$${seed}_filter_drives; \
+	  $(RUN) --scenario_name Push --scenario_text "{random_seed: $$seed, $(SHOVE), $(FILTER_DRIVES), $(LATEST)}" --out $(RESULTS)/shove_seed$${seed}_filter_drives_place_from_latest; done
 	$(RUN) --scenario_text '{random_seed: 1}' --out $(RESULTS)/default_seed1
 	$(RUN) --scenario_name DefaultTwoCameras --out $(RESULTS)/two_cameras_0
 	$(RUN) --scenario_name DefaultTwoCameras --scenario_text '{random_seed: 1}' --out $(RESULTS)/two_cameras_1
@@ -98,6 +110,7 @@ results: setup
 	DRAKE_ALLOW_NETWORK=meshcat $(VENV)/bin/fusion-sim sweep --trials 25 --scenario_text '{rectifier: {model_errors: true, model_normal_errors: true}}' --out $(RESULTS)/sweep_objects_both_model_errors
 	DRAKE_ALLOW_NETWORK=meshcat $(VENV)/bin/fusion-sim sweep --objects can --trials 50 --scenario_text '{rectifier: {model_errors: true, model_normal_errors: true}}' --out $(RESULTS)/sweep_both_model_errors
 	DRAKE_ALLOW_NETWORK=meshcat $(VENV)/bin/fusion-sim sweep --objects can --trials 50 --scenario_text '{rectifier: {options: {revolution_turn_from_prior: true}}}' --out $(RESULTS)/sweep_revolution
+	DRAKE_ALLOW_NETWORK=meshcat $(VENV)/bin/fusion-sim sweep --objects can --trials 25 --scenario_text '{$(LATEST)}' --out $(RESULTS)/sweep_place_from_latest
 	$(RUN) --scenario_name Probe --out $(RESULTS)/probe
 	$(RUN) --scenario_name Ideal --scenario_text '{controller: {probe_finger: middle}, simulation_duration: 25.0}' --out $(RESULTS)/ideal_probe
 	DRAKE_ALLOW_NETWORK=meshcat $(PY) benchmarks/rectifier.py --objects can --trials 200 --fusion-trials 25 --cases paper_sim,scanned_5_contacts,scanned_3_contacts,large_error --solvers paper,fast,fast_prior,scipy_lm --json $(RESULTS)/rectifier.json

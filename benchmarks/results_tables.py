@@ -25,13 +25,27 @@ def _print_table(columns: list[str], rows: list[str]) -> None:
     print("\n".join(rows) + "\n")
 
 
+def _load_summary(results: Path, name: str) -> dict | None:
+    path = results / name / "summary.json"
+    return json.loads(path.read_text()) if path.is_file() else None
+
+
+def _placed(summary: dict | None) -> str:
+    """Where a run set the object down, or that it never did."""
+    if summary is None:
+        return "–"
+    if summary.get("final_phase") == "failed":
+        return f"failed ({summary['controller_status']})"
+    return (f"{summary['placement_error_mm']} mm, "
+            + ("success" if summary["success"] else "miss"))
+
+
 def trial_table(results: Path) -> None:
     rows = []
     for name in ("default", "ideal"):
-        path = results / name / "summary.json"
-        if not path.is_file():
+        summary = _load_summary(results, name)
+        if summary is None:
             continue
-        summary = json.loads(path.read_text())
         for frame, label in (("hold", "W"), ("hold_in_palm", "palm")):
             for estimate in ("vision", "fused"):
                 E = summary[frame][estimate] or {}
@@ -245,14 +259,13 @@ def tracking_table(results: Path) -> None:
     filter with contact-only fits beside it."""
     rows = []
     for name in ("push", "slip", "regrip", "ideal_push"):
-        path = results / name / "summary.json"
-        if not path.is_file():
+        summary = _load_summary(results, name)
+        if summary is None:
             continue
-        runs = [("fused (filter)", json.loads(path.read_text()), "fused")]
-        other = results / f"{name}_contact_only_fits" / "summary.json"
-        if other.is_file():
-            runs.append(("fused, contact-only fits",
-                         json.loads(other.read_text()), "fused"))
+        runs = [("fused (filter)", summary, "fused")]
+        other = _load_summary(results, f"{name}_contact_only_fits")
+        if other is not None:
+            runs.append(("fused, contact-only fits", other, "fused"))
         runs += [(label, runs[0][1], key) for label, key in (
             ("vision only", "vision_only"),
             ("touch only (the rectifier)", "touch_only"))]
@@ -276,6 +289,8 @@ def tracking_table(results: Path) -> None:
 
 SEEDED_RUNS = ("push", "slip", "regrip", "push_seed1", "push_seed2",
                "slip_seed1")
+# Push's push at 15 N (the Makefile's SHOVE), seeds 0-2.
+SHOVE_RUNS = ("shove_seed0", "shove_seed1", "shove_seed2")
 
 
 def seeds_table(results: Path) -> None:
@@ -289,8 +304,7 @@ def seeds_table(results: Path) -> None:
     with the rectifier and with the filter driving."""
 
     def load(name):
-        path = results / name / "summary.json"
-        return json.loads(path.read_text()) if path.is_file() else None
+        return _load_summary(results, name)
 
     def estimate(summary, key):
         if summary is None:
@@ -305,12 +319,6 @@ def seeds_table(results: Path) -> None:
             return "–"
         return (f"{estimate(summary, key)} "
                 f"({summary['re_anchors'][key]} re-anchors)")
-
-    def placed(summary):
-        if summary is None:
-            return "–"
-        return (f"{summary['placement_error_mm']} mm, "
-                + ("success" if summary["success"] else "miss"))
 
     rows = []
     for name in SEEDED_RUNS:
@@ -333,7 +341,7 @@ def seeds_table(results: Path) -> None:
             f"{estimate(load(name + '_revolution'), 'vision_only')} | "
             f"{estimate(load(name + '_palm_state'), 'vision_only')} | "
             f"{estimate(summary, 'touch_only')} | "
-            f"{placed(summary)} / {placed(load(name + '_filter_drives'))} |")
+            f"{_placed(summary)} / {_placed(load(name + '_filter_drives'))} |")
     _print_table(["run", "true in-hand motion", "fused (filter)",
                   "fused, contact-only fits", "fused, re-anchoring",
                   "fused, tracks for translation only",
@@ -376,6 +384,29 @@ def vision_table(results: Path) -> None:
                       record["acquisition_chamfer_mm"].items()) + "\n")
 
 
+def placement_table(results: Path) -> None:
+    """README's table of where the tracking runs set the object down,
+    planned from the estimate latched when transport began / from the one
+    at the lowering (``controller: {place_from_latest: true}``), with the
+    rectifier driving and with the filter driving."""
+    rows = []
+    for name in SEEDED_RUNS + SHOVE_RUNS:
+        summary = _load_summary(results, name)
+        if summary is None:
+            continue
+        motion = summary["in_hand_motion"] or {}
+        rows.append(
+            f"| {name} | {motion.get('translation_mm')} mm, "
+            f"{motion.get('rotation_deg')}° | {_placed(summary)} / "
+            f"{_placed(_load_summary(results, name + '_place_from_latest'))} | "
+            f"{_placed(_load_summary(results, name + '_filter_drives'))} / "
+            + _placed(_load_summary(
+                results, name + "_filter_drives_place_from_latest")) + " |")
+    _print_table(["run", "true in-hand motion (rectifier driving)",
+                  "placed, rectifier driving (latched / latest)",
+                  "placed, filter driving (latched / latest)"], rows)
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("results", type=Path)
@@ -385,6 +416,7 @@ def main(argv=None) -> int:
     trial_table(args.results)
     tracking_table(args.results)
     seeds_table(args.results)
+    placement_table(args.results)
     vision_table(args.results)
     reality_gap_table(args.results)
     sweep_table(args.results)
@@ -407,6 +439,9 @@ def main(argv=None) -> int:
     comparison_table(args.results, "sweep_revolution",
                      "The can's axial turn left to vision "
                      "(revolution_turn_from_prior off / on)", "sweep")
+    comparison_table(args.results, "sweep_place_from_latest",
+                     "Placing from the latest estimate "
+                     "(place_from_latest off / on)", "sweep")
     return 0
 
 

@@ -30,7 +30,7 @@ from pydrake.geometry import Meshcat
 from pydrake.math import RigidTransform
 from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
 
-from fusion_systems.grasping.phases import CARRIED, HOLDING, PLACING, Phase
+from fusion_systems.grasping.phases import CARRIED, HOLDING, Phase, placing_phase
 from fusion_systems.metrics import add, add_s, pose_errors, poses_from_rows
 from fusion_systems.pose_fitting import model_index
 from fusion_systems.scenario import Scenario
@@ -85,11 +85,12 @@ class TrialResult:
     tracking_errors: dict | None = None
 
 
-def _placing_index(log: TrialLog) -> int | None:
-    """The first sample of the placing phase; failing that, the last one
-    with the object held (two or more contacts); failing that, the last."""
+def _placing_index(log: TrialLog, placing: Phase) -> int | None:
+    """The first sample of the ``placing`` phase (``placing_phase``);
+    failing that, the last one with the object held (two or more contacts);
+    failing that, the last."""
     for i, phase in enumerate(log.phase):
-        if phase == PLACING:
+        if phase == placing:
             return i
     held = np.flatnonzero(log.valid.sum(axis=1) >= 2) if len(log.time) else []
     if len(held):
@@ -97,19 +98,19 @@ def _placing_index(log: TrialLog) -> int | None:
     return len(log.time) - 1 if len(log.time) else None
 
 
-def _errors(log: TrialLog, points_O, X_BO, surface, *,
+def _errors(log: TrialLog, points_O, X_BO, surface, *, placing: Phase,
             in_palm: bool = False) -> dict:
     """Per-sample errors in W (or, ``in_palm``, of the object's pose in the
     palm frame: the estimate through the palm pose the robot believes, the
     truth through the true one); NaN before the first estimate, and ADD and
     ADD-S NaN between their scored samples (every ``ADD_S_STRIDE``-th and
-    the placing one)."""
+    the ``placing`` phase's first)."""
     estimated = np.array([status != NO_ESTIMATE for status in log.status],
                          dtype=bool)
     if in_palm:
         estimated &= np.all(np.isfinite(log.X_WP_believed), axis=1)
     add_s_scored = estimated & (np.arange(len(estimated)) % ADD_S_STRIDE == 0)
-    i = _placing_index(log)
+    i = _placing_index(log, placing)
     if i is not None:
         add_s_scored[i] = estimated[i]
     errors = {}
@@ -222,7 +223,7 @@ def _probe_record(memory, log: TrialLog) -> dict | None:
 
 def _summary(scenario: Scenario, scenario_name: str, diagram, context,
              handles, log: TrialLog, errors: dict, errors_in_palm: dict) -> dict:
-    i = _placing_index(log)
+    i = _placing_index(log, placing_phase(scenario.controller))
     phase = diagram.GetOutputPort("controller.phase").Eval(context)
     placed = _placement(handles, context, scenario)
     success = bool(phase == Phase.DONE and placed["on_table"]
@@ -267,6 +268,9 @@ def _summary(scenario: Scenario, scenario_name: str, diagram, context,
         "final_phase": phase,
         "controller_status":
             diagram.GetOutputPort("controller.status").Eval(context),
+        # Which estimate the set-down was planned from (phases.PLACE_PLANS;
+        # null: the trial never set it down).
+        "placement_plan": memory.place_plan or None,
         # Why vision did or did not recognise the object (its latest
         # update's status) and when it first did (None: never).
         "vision_status": diagram.GetOutputPort("vision.status").Eval(context),
@@ -311,9 +315,11 @@ def run_trial(scenario: Scenario, *, scenario_name: str = "",
     model = handles.vision_model
     stride = max(1, len(model.points_O) // ADD_S_POINTS)
     surface = model_index(model.points_O, model.normals_O)
-    errors = _errors(log, model.points_O[::stride], handles.X_BO, surface)
+    placing = placing_phase(scenario.controller)
+    errors = _errors(log, model.points_O[::stride], handles.X_BO, surface,
+                     placing=placing)
     errors_in_palm = _errors(log, model.points_O[::stride], handles.X_BO,
-                             surface, in_palm=True)
+                             surface, placing=placing, in_palm=True)
     summary = _summary(scenario, scenario_name, diagram, context, handles,
                        log, errors, errors_in_palm)
     solve_times = log.solve_time[log.solve_time > 0]

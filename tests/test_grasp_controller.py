@@ -6,7 +6,7 @@ import sys
 import numpy as np
 import pytest
 from pydrake.common.value import AbstractValue
-from pydrake.math import RigidTransform
+from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 
@@ -166,6 +166,66 @@ def test_estimate_near_the_planned_grasp_goes_on_to_lift():
     phases, status, closed_at = _squeeze_with_estimate_jump([0.0, 0.002, 0.0])
     assert phases[:6] == ["observe", "pregrasp", "approach", "close", "squeeze", "lift"], status
     assert "reopen" not in phases and len(closed_at) == 1
+
+
+def _set_down_at(place_from_latest, p_shift_P, R_shift_P=RotationMatrix()):
+    """Where a thumb+middle grasp of a can estimated at (0.5, 0, 0) is
+    planned to lower the object's origin to (W), the estimate in the palm
+    frame having moved by ``p_shift_P`` and turned by ``R_shift_P`` once
+    transport began (the object moved in the hand while carried), and
+    where the estimate at transport's start would have put it; and the
+    status of the lowering."""
+    controller = GraspController(GraspControllerConfig(
+        transport_duration=0.1, place_duration=0.1,
+        place_from_latest=place_from_latest, **FAST))
+    kin = HandArmKinematics()
+    X_PO, lowered, status = [], [], []
+
+    def on_phase(phases, context):
+        q = controller.get_desired_state_output_port().Eval(context)[:16]
+        if phases[-1] == "transport":
+            X_PO.append(kin.palm_pose(q).inverse() @ RigidTransform([0.5, 0, 0]))
+            controller.get_X_PO_estimate_input_port().FixValue(
+                context, AbstractValue.Make(RigidTransform(
+                    R_shift_P @ X_PO[0].rotation(), X_PO[0].translation() + p_shift_P)))
+        elif phases[-1] == "place":
+            status.append(controller.get_status_output_port().Eval(context))
+            lowering = controller.memory(context).arm_traj
+            q[:len(hand.ARM_JOINTS)] = lowering.value(lowering.end_time()).ravel()
+            lowered.append(kin.palm_pose(q))
+
+    phases, last, _ = _run(controller, X_WO=RigidTransform([0.5, 0, 0]),
+                           wrenches=_wrenches(["thumb", "middle"]), until=1.0,
+                           on_phase=on_phase)
+    assert "place" in phases, (phases, last)
+    return (lowered[0].multiply(X_PO[0].translation() + p_shift_P),
+            lowered[0].multiply(X_PO[0].translation()), status[0])
+
+
+def test_motion_in_the_hand_while_carried_moves_the_placement_only_if_asked():
+    shift_P = np.array([0.01, 0.0, 0.0])    # mostly horizontal in W
+    target, _, _ = _set_down_at(False, np.zeros(3))
+    # Off (the default): the object is lowered as planned when transport
+    # began, so it lands where it has moved to, 10 mm from the target.
+    moved, as_planned, status = _set_down_at(False, shift_P)
+    np.testing.assert_allclose(as_planned, target, atol=1e-4)
+    assert np.linalg.norm((moved - target)[:2]) > 9e-3
+    assert status.endswith("planned from the estimate at transport's start")
+    # On: the lowering is planned from the estimate it has then, so the
+    # moved object is set down on the target.
+    moved, _, status = _set_down_at(True, shift_P)
+    np.testing.assert_allclose(moved[:2], target[:2], atol=5e-4)
+    assert status == "lowering onto the table, planned from the estimate at the lowering"
+
+
+def test_an_object_turned_past_what_the_arm_can_set_upright_is_placed_as_planned():
+    # Tipped 60 degrees in the hand: the 4-DoF arm cannot stand it upright,
+    # so the lowering keeps the plan from transport's start, and says so.
+    target, _, _ = _set_down_at(False, np.zeros(3))
+    _, as_planned, status = _set_down_at(True, np.zeros(3),
+                                         RotationMatrix.MakeXRotation(np.radians(60)))
+    np.testing.assert_allclose(as_planned, target, atol=1e-4)
+    assert status.endswith("the latest cannot be set down upright"), status
 
 
 def test_config_rejects_bad_values():

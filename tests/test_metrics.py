@@ -128,6 +128,7 @@ def test_trial_scores_add_s_on_a_stride_and_at_placing(can):
     from types import SimpleNamespace
 
     from fusion_systems.systems.pose_rectifier import NO_ESTIMATE
+    from fusion_systems.grasping.phases import Phase
     from fusion_systems.trial import ADD_S_STRIDE, _errors
 
     points_O, surface = can
@@ -141,7 +142,8 @@ def test_trial_scores_add_s_on_a_stride_and_at_placing(can):
         X_WO_fused=est, valid=np.ones((n, 4)),
         phase=["transport" if k >= placing else "grasp" for k in range(n)],
         status=[NO_ESTIMATE] + ["fused"] * (n - 1))
-    errors = _errors(log, points_O, RigidTransform(), surface)["vision"]
+    errors = _errors(log, points_O, RigidTransform(), surface,
+                     placing=Phase.TRANSPORT)["vision"]
     assert np.isnan(errors["translation_mm"][0])
     assert np.isfinite(errors["translation_mm"][1:]).all()
     scored = np.flatnonzero(np.isfinite(errors["add_s_mm"]))

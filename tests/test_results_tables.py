@@ -21,17 +21,24 @@ def _summary(fused_mm):
                          "touch_only": _tracking(5.6, None)}}
 
 
+def _write_run(results, name, summary):
+    (results / name).mkdir()
+    (results / name / "summary.json").write_text(json.dumps(summary))
+
+
+def _printed_rows(capsys, prefix):
+    return [line for line in capsys.readouterr().out.splitlines()
+            if line.startswith(prefix)]
+
+
 def test_tracking_table_puts_each_estimate_of_a_scenario_together(
         tmp_path, capsys):
     tables = load_module(PROJECT_ROOT / "benchmarks" / "results_tables.py",
                          "results_tables")
     for name, fused in (("push", 4.6), ("push_contact_only_fits", 6.7)):
-        (tmp_path / name).mkdir()
-        (tmp_path / name / "summary.json").write_text(
-            json.dumps(_summary(fused)))
+        _write_run(tmp_path, name, _summary(fused))
     tables.tracking_table(tmp_path)
-    rows = [line for line in capsys.readouterr().out.splitlines()
-            if line.startswith("| push") or line.startswith("| |")]
+    rows = _printed_rows(capsys, ("| push", "| |"))
     assert rows == [
         "| push (placed 4.2 mm) | 2.4 mm, 1.2° | fused (filter) | "
         "4.60 / 10.00 mm | 4.0 / 9.0° | 0.50 s |",
@@ -51,11 +58,9 @@ def test_seeds_table_puts_each_run_s_variants_on_one_row(tmp_path, capsys):
         summary = _summary(fused)
         summary["success"] = name.endswith("drives")
         summary["re_anchors"] = {"fused": 2, "vision_only": 1}
-        (tmp_path / name).mkdir()
-        (tmp_path / name / "summary.json").write_text(json.dumps(summary))
+        _write_run(tmp_path, name, summary)
     tables.seeds_table(tmp_path)
-    rows = [line for line in capsys.readouterr().out.splitlines()
-            if line.startswith("| push")]
+    rows = _printed_rows(capsys, "| push")
     assert rows == [
         "| push_seed1 | 2.4 mm, 1.2° | 4.50 / 10.0 mm, 4.0° | "
         "8.90 / 10.0 mm, 4.0° | 5.80 / 10.0 mm, 4.0° (2 re-anchors) | – | – | "
@@ -63,3 +68,22 @@ def test_seeds_table_puts_each_run_s_variants_on_one_row(tmp_path, capsys):
         "12.00 / 10.0 mm, 4.0° | 12.00 / 10.0 mm, 4.0° (1 re-anchors) | – | – | "
         "12.00 / 10.0 mm, 4.0° | "
         "5.60 / 10.0 mm, 4.0° | 4.2 mm, miss / 4.2 mm, success |"]
+
+
+def test_placement_table_puts_each_run_s_four_placements_on_one_row(
+        tmp_path, capsys):
+    tables = load_module(PROJECT_ROOT / "benchmarks" / "results_tables.py",
+                         "results_tables")
+    for name, error in (("shove_seed1", 11.75),
+                        ("shove_seed1_place_from_latest", 4.1),
+                        ("shove_seed1_filter_drives", 68.3)):
+        summary = _summary(4.0)
+        summary.update(placement_error_mm=error, success=error <= 5.0,
+                       final_phase="failed" if error > 50 else "done",
+                       controller_status="transport: lost the object")
+        _write_run(tmp_path, name, summary)
+    tables.placement_table(tmp_path)
+    rows = _printed_rows(capsys, "| shove")
+    assert rows == [
+        "| shove_seed1 | 2.4 mm, 1.2° | 11.75 mm, miss / 4.1 mm, success | "
+        "failed (transport: lost the object) / – |"]

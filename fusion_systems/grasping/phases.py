@@ -52,8 +52,6 @@ HOLDING = frozenset({Phase.SQUEEZE, Phase.LIFT, Phase.REGRIP, Phase.TRANSPORT,
 CARRIED = frozenset({Phase.LIFT, Phase.REGRIP, Phase.TRANSPORT})
 # The phases that end a trial.
 FINAL = frozenset({Phase.DONE, Phase.FAILED})
-# The phase whose start latches the estimate the placement is planned from.
-PLACING = Phase.TRANSPORT
 # The phase in which the fingertip sensors are tared: the hand is open and
 # still at home, in free space, as users re-zero before a grasp.
 TARE = Phase.OBSERVE
@@ -95,6 +93,11 @@ class GraspControllerConfig:
     place_height: float = 0.04
     # The place trajectory aims this far below the table (touch stops it).
     place_overshoot: float = 0.01
+    # Whether the lowering onto the table is planned again from the estimate
+    # at the end of transport, so that motion in the hand while carrying (a
+    # push) moves where the object is put; False: the whole placement is
+    # planned from the estimate latched when transport begins.
+    place_from_latest: bool = False
     retreat_distance: float = 0.08
     # |f| above this (N) is a contact.
     contact_force: float = 0.3
@@ -185,6 +188,21 @@ class GraspControllerConfig:
                 f"{_MAX_CLOSURE}], got {self.probe_closure}")
 
 
+# What a set-down was planned from: the estimate latched when transport
+# began, the one at the lowering (place_from_latest), or the latched one
+# because the latest could not be set down upright.
+PLACE_PLANS = ("the estimate at transport's start",
+               "the estimate at the lowering",
+               "the estimate at transport's start: the latest cannot be set "
+               "down upright")
+
+
+def placing_phase(config: GraspControllerConfig) -> Phase:
+    """The phase whose start latches the estimate the object is set down
+    from: the lowering's with ``place_from_latest``, else transport's."""
+    return Phase.PLACE if config.place_from_latest else Phase.TRANSPORT
+
+
 @dataclasses.dataclass(frozen=True)
 class GraspInputs:
     """What the sequencer reads at one tick.
@@ -251,6 +269,9 @@ class GraspMemory:
     probe_stage: str = ""
     probe_since: float = 0.0
     probed: bool = False
+    # Which estimate the set-down was planned from (PLACE_PLANS; "": none
+    # yet), which summary.json reports.
+    place_plan: str = ""
     probe: dict | None = None
 
 
@@ -617,18 +638,31 @@ class GraspSequencer:
         traj = self._arm_traj(k.inputs.t, [k.q_arm_now, q_above[:_N_ARM]],
                               [cfg.transport_duration])
         return self._go(m, k.inputs.t, Phase.TRANSPORT, "carrying to the target",
-                        arm_traj=traj, X_PO=X_PO,
+                        arm_traj=traj, X_PO=X_PO, place_plan=PLACE_PLANS[0],
                         load0=self._vertical_load(k.inputs))
 
     def _transport(self, m, k: _Tick):
         if not k.arm_done:
             return m
-        q_down = self._place_ik(k.inputs.q, m.X_PO, -self.config.place_overshoot,
-                                "the target")
+        X_PO, plan, q_down = m.X_PO, m.place_plan, None
+        if self.config.place_from_latest:
+            X_PO_now = self._X_PO_estimate(m, k)
+            try:
+                q_down = self._place_ik(k.inputs.q, X_PO_now,
+                                        -self.config.place_overshoot, "the target")
+                X_PO, plan = X_PO_now, PLACE_PLANS[1]
+            except RuntimeError:
+                # The object has turned in the hand past what the arm can
+                # set upright; the plan from transport's start still holds.
+                plan = PLACE_PLANS[2]
+        if q_down is None:
+            q_down = self._place_ik(k.inputs.q, X_PO, -self.config.place_overshoot,
+                                    "the target")
         traj = self._arm_traj(k.inputs.t, [k.q_arm_now, q_down[:_N_ARM]],
                               [self.config.place_duration])
-        return self._go(m, k.inputs.t, Phase.PLACE, "lowering onto the table",
-                        arm_traj=traj)
+        return self._go(m, k.inputs.t, Phase.PLACE,
+                        f"lowering onto the table, planned from {plan}",
+                        arm_traj=traj, X_PO=X_PO, place_plan=plan)
 
     def _place(self, m, k: _Tick):
         load = self._vertical_load(k.inputs)

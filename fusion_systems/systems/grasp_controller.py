@@ -47,7 +47,8 @@ class GraspController(LeafSystem):
 
     ``X_WO_estimate`` is an abstract RigidTransform; when ``estimate_valid``
     (1) is connected it gates it. ``X_PO_estimate`` (or, unconnected, the
-    palm pose times X_WO_estimate) is latched before transport. ``wrenches``
+    palm pose times X_WO_estimate) is latched before transport (and read
+    again at the lowering with ``place_from_latest``). ``wrenches``
     (6n, [tau; f] per finger in FINGER_NAMES order, in the sensor frames)
     drive touch; ``plant_state`` is the hand-arm's [q; v]. ``desired_state``
     ([q_d; v_d] in hand.ALL_JOINTS order, for the plant's desired-state
