@@ -360,9 +360,12 @@ YcbPottedMeatCan:
 
 # During transport a push at the can's top (10 N sideways in W for 0.15 s)
 # moves it in the grasp, as a person bumping the carried can. Measured
-# here: 5-8 N moved it by less than 0.5 mm, 12 N (and a twist of 1 N m about
-# its axis, over the tips' torsional grip of about 0.6 N m) knocked it out
-# of the hand.
+# when it was written: 5-8 N moved it by less than 0.5 mm, 12 N (and a
+# twist of 1 N m about its axis, over the tips' torsional grip of about 0.6
+# N m) knocked it out of the hand. Re-measured on the station as it is
+# now: 15 N moved it 15 mm and 12 deg in the hand on seeds 0 and 1 and
+# knocked it out on seed 2; 20, 25 and 40 N knocked it out on seed 0
+# (README, "Placing from the latest estimate").
 Push:
   <<: [*paper_experiment, *vision_acquired, *ft_calibration, *compliant_tips, *tip_model, *kinematics, *support_plane, *tracking_on]
   disturbance:
