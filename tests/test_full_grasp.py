@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from fusion_systems import hand
+from fusion_systems.grasping.phases import PLACE_PLANS
 from fusion_systems.metrics import poses_from_rows
 from fusion_systems.scenario import load_scenario
 from fusion_systems.trial import run_trial
@@ -40,6 +41,7 @@ def test_realistic_default_places_the_can_and_touch_helps():
                         scenario_name="Default").summary
     assert summary["vision_model"].startswith("acquired")
     assert summary["final_phase"] == "done", summary["controller_status"]
+    assert summary["placement_plan"] == PLACE_PLANS[0]   # latched at transport
     assert summary["placement_error_mm"] < 10.0, summary
     assert summary["final_tilt_deg"] < 5.0, summary
     for frame in ("hold", "hold_in_palm"):
