@@ -269,7 +269,7 @@ def _summary(scenario: Scenario, scenario_name: str, diagram, context,
         "controller_status":
             diagram.GetOutputPort("controller.status").Eval(context),
         # Which estimate the set-down was planned from (phases.PLACE_PLANS;
-        # null: the trial never set it down).
+        # null: the trial never began transport).
         "placement_plan": memory.place_plan or None,
         # Why vision did or did not recognise the object (its latest
         # update's status) and when it first did (None: never).
