@@ -13,7 +13,7 @@ from pydrake.systems.framework import DiagramBuilder
 from fusion_systems import hand
 from fusion_systems.grasping import HandArmKinematics
 from fusion_systems.paths import SCENARIOS_DIR
-from fusion_systems.grasping.phases import GraspControllerConfig, Phase
+from fusion_systems.grasping.phases import PLACE_PLANS, GraspControllerConfig, Phase
 from fusion_systems.systems.grasp_controller import GraspController
 
 FAST = dict(observe_time=0.02, pregrasp_duration=0.05, approach_duration=0.05,
@@ -210,22 +210,24 @@ def test_motion_in_the_hand_while_carried_moves_the_placement_only_if_asked():
     moved, as_planned, status = _set_down_at(False, shift_P)
     np.testing.assert_allclose(as_planned, target, atol=1e-4)
     assert np.linalg.norm((moved - target)[:2]) > 9e-3
-    assert status.endswith("planned from the estimate at transport's start")
+    assert status.endswith(PLACE_PLANS[0]), status
     # On: the lowering is planned from the estimate it has then, so the
     # moved object is set down on the target.
     moved, _, status = _set_down_at(True, shift_P)
     np.testing.assert_allclose(moved[:2], target[:2], atol=5e-4)
-    assert status == "lowering onto the table, planned from the estimate at the lowering"
+    assert status.endswith(PLACE_PLANS[1]), status
 
 
-def test_an_object_turned_past_what_the_arm_can_set_upright_is_placed_as_planned():
-    # Tipped 60 degrees in the hand: the 4-DoF arm cannot stand it upright,
-    # so the lowering keeps the plan from transport's start, and says so.
+def test_an_object_turned_past_what_the_arm_can_set_upright_is_set_down_where_it_is():
+    # Moved 10 mm and tipped 60 degrees in the hand: the 4-DoF arm cannot
+    # stand it upright, so the lowering takes the estimate's position with
+    # the orientation planned at transport's start, and says so.
+    shift_P = np.array([0.01, 0.0, 0.0])
     target, _, _ = _set_down_at(False, np.zeros(3))
-    _, as_planned, status = _set_down_at(True, np.zeros(3),
-                                         RotationMatrix.MakeXRotation(np.radians(60)))
-    np.testing.assert_allclose(as_planned, target, atol=1e-4)
-    assert status.endswith("the latest cannot be set down upright"), status
+    moved, _, status = _set_down_at(True, shift_P,
+                                    RotationMatrix.MakeXRotation(np.radians(60)))
+    np.testing.assert_allclose(moved[:2], target[:2], atol=5e-4)
+    assert status.endswith(PLACE_PLANS[2]), status
 
 
 def test_config_rejects_bad_values():

@@ -189,12 +189,13 @@ class GraspControllerConfig:
 
 
 # What a set-down was planned from: the estimate latched when transport
-# began, the one at the lowering (place_from_latest), or the latched one
-# because the latest could not be set down upright.
+# began, the one at the lowering (place_from_latest), or, when the arm
+# cannot stand that one upright, its position with the latched one's
+# orientation.
 PLACE_PLANS = ("the estimate at transport's start",
                "the estimate at the lowering",
-               "the estimate at transport's start: the latest cannot be set "
-               "down upright")
+               "the estimate's position at the lowering, upright as at "
+               "transport's start: its orientation cannot be set down upright")
 
 
 def placing_phase(config: GraspControllerConfig) -> Phase:
@@ -644,18 +645,23 @@ class GraspSequencer:
     def _transport(self, m, k: _Tick):
         if not k.arm_done:
             return m
-        X_PO, plan, q_down = m.X_PO, m.place_plan, None
+        plans = [(m.X_PO, m.place_plan)]
         if self.config.place_from_latest:
             X_PO_now = self._X_PO_estimate(m, k)
+            # An object turned in the hand past what the arm can set upright
+            # is set down where it now is, as upright as planned before.
+            plans[:0] = [(X_PO_now, PLACE_PLANS[1]),
+                         (RigidTransform(m.X_PO.rotation(), X_PO_now.translation()),
+                          PLACE_PLANS[2])]
+        for X_PO, plan in plans[:-1]:
             try:
-                q_down = self._place_ik(k.inputs.q, X_PO_now,
+                q_down = self._place_ik(k.inputs.q, X_PO,
                                         -self.config.place_overshoot, "the target")
-                X_PO, plan = X_PO_now, PLACE_PLANS[1]
+                break
             except RuntimeError:
-                # The object has turned in the hand past what the arm can
-                # set upright; the plan from transport's start still holds.
-                plan = PLACE_PLANS[2]
-        if q_down is None:
+                continue
+        else:
+            X_PO, plan = plans[-1]
             q_down = self._place_ik(k.inputs.q, X_PO, -self.config.place_overshoot,
                                     "the target")
         traj = self._arm_traj(k.inputs.t, [k.q_arm_now, q_down[:_N_ARM]],
