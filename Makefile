@@ -89,6 +89,8 @@ results: setup
 	for run in "Default 0 default" "Push 0 push" "Slip 0 slip" "Regrip 0 regrip" "Push 1 push_seed1" "Push 2 push_seed2" "Slip 1 slip_seed1"; do set -- $$run; \
 	  DRAKE_ALLOW_NETWORK=meshcat $(PY) benchmarks/consistency.py --scenario_name $$1 --scenario_text "{random_seed: $$2}" --json $(RESULTS)/consistency_$$3.json; done
 	DRAKE_ALLOW_NETWORK=meshcat $(PY) benchmarks/consistency.py --scenario_text '{random_seed: 1, tracking: {revolution_turn_from_recognitions: true}}' --json $(RESULTS)/consistency_push_seed1_revolution.json
+	for run in "Default 0 default" "Push 1 push_seed1"; do set -- $$run; \
+	  DRAKE_ALLOW_NETWORK=meshcat $(PY) benchmarks/consistency.py --scenario_name $$1 --scenario_text "{random_seed: $$2, vision: {recognition: {revolution_turn_from_features: true}}}" --json $(RESULTS)/consistency_$$3_revolution_features.json; done
 	for run in "Push 0 push" "Slip 0 slip" "Regrip 0 regrip" "Push 1 push_seed1" "Push 2 push_seed2" "Slip 1 slip_seed1"; do set -- $$run; \
 	  $(RUN) --scenario_name $$1 --scenario_text "{random_seed: $$2, $(LATEST)}" --out $(RESULTS)/$$3_place_from_latest; \
 	  $(RUN) --scenario_name $$1 --scenario_text "{random_seed: $$2, $(LATEST), $(FILTER_DRIVES)}" --out $(RESULTS)/$$3_filter_drives_place_from_latest; done

@@ -198,6 +198,13 @@ class RecognitionOptions:
     # Depth noise the covariance assumes: sigma(z) = k z^2 (Khoshelham &
     # Oude Elberink 2012: k = 1.6e-3 / m).
     depth_sigma_coefficient: float = 1.6e-3
+    # Whether the covariance's depth points are blind to the turn about the
+    # model's axis of revolution, when it has one (the can), so that only
+    # the features speak to that turn. Off: on a one-view can the depth
+    # points alone claim that turn to a degree or less
+    # (tests/test_vision_uncertainty.py) where Default's recognitions are
+    # 20 deg off (README, "Recognitions' turn left to the features").
+    revolution_turn_from_features: bool = False
     # The geometric recogniser's tuning.
     fpfh: FpfhOptions = dataclasses.field(default_factory=FpfhOptions)
     # Seed of the RANSACs (the table plane's and the features').

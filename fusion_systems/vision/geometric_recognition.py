@@ -59,7 +59,7 @@ from fusion_systems.vision.geometry import (icp_point_to_plane, ransac_rigid,
                                             voxel_downsample)
 from fusion_systems.vision.recognition import (STATUS_OK, RecognitionResult,
                                                _prepared, _success,
-                                               _surface_tree,
+                                               _surface_tree, free_turn,
                                                depth_consistency, recognise)
 from fusion_systems.vision.uncertainty import (registration_covariance,
                                                surface_information)
@@ -240,7 +240,8 @@ def recognise_geometric(rgb: np.ndarray, depth: np.ndarray,
     covariance = registration_covariance(surface_information(
         T, cluster_C, model.points_O, model.normals_O, _surface_tree(model),
         threshold=fpfh.icp_threshold_m,
-        depth_sigma_coefficient=options.depth_sigma_coefficient))
+        depth_sigma_coefficient=options.depth_sigma_coefficient,
+        free_twist=free_turn(model, options)))
     times["covariance"] = time.perf_counter() - start
     return _success(T, X_WC, STATUS_OK, model.name, covariance, stages, common)
 

@@ -60,6 +60,7 @@ from scipy.optimize import least_squares
 from scipy.spatial import cKDTree
 
 from fusion_systems.model_store.record import ObjectModel
+from fusion_systems.pose_fitting.symmetry import revolution_twist
 from fusion_systems.vision.camera import CameraIntrinsics, backproject, depth_to_points
 from fusion_systems.vision.config import RecognitionOptions
 from fusion_systems.vision.features import extract_sift
@@ -533,7 +534,8 @@ def _covariance(T: np.ndarray, model: ObjectModel, p_O: np.ndarray,
                             depth_sigma_coefficient=options.depth_sigma_coefficient),
         surface_information(T, scene_C, model.points_O, model.normals_O,
                             _surface_tree(model), threshold=options.icp_threshold,
-                            depth_sigma_coefficient=options.depth_sigma_coefficient))
+                            depth_sigma_coefficient=options.depth_sigma_coefficient,
+                            free_twist=free_turn(model, options)))
 
 
 def _refine(T: np.ndarray, model: ObjectModel, p_O: np.ndarray, p_C: np.ndarray,
@@ -567,18 +569,33 @@ def _refine(T: np.ndarray, model: ObjectModel, p_O: np.ndarray, p_C: np.ndarray,
                    icp_used=icp_used, depth_fitness=depth_fitness)
 
 
-_SURFACES: "collections.OrderedDict[int, tuple]" = collections.OrderedDict()
+_SURFACES: "collections.OrderedDict[tuple, tuple]" = collections.OrderedDict()
+
+
+def _per_model(model: ObjectModel, key: str, make):
+    """``make(model)``, computed once per model (and ``key``)."""
+    entry = _SURFACES.get((id(model), key))
+    if entry is None or entry[0] is not model:
+        entry = (model, make(model))
+        _SURFACES[(id(model), key)] = entry
+        while len(_SURFACES) > 32:
+            _SURFACES.popitem(last=False)
+    return entry[1]
 
 
 def _surface_tree(model: ObjectModel) -> cKDTree:
     """A k-d tree of the model's surface points, built once per model."""
-    entry = _SURFACES.get(id(model))
-    if entry is None or entry[0] is not model:
-        entry = (model, cKDTree(model.points_O))
-        _SURFACES[id(model)] = entry
-        while len(_SURFACES) > 32:
-            _SURFACES.popitem(last=False)
-    return entry[1]
+    return _per_model(model, "tree", lambda m: cKDTree(m.points_O))
+
+
+def free_turn(model: ObjectModel, options: RecognitionOptions) -> np.ndarray | None:
+    """The twist the covariance's depth points are blind to: the model's
+    turn of revolution with ``options.revolution_turn_from_features`` (None
+    without, or when the model has none)."""
+    if not options.revolution_turn_from_features:
+        return None
+    return _per_model(model, "revolution",
+                      lambda m: revolution_twist(m.points_O))
 
 
 def _joint_fit(T: np.ndarray, model: ObjectModel, p_O: np.ndarray,

@@ -68,10 +68,15 @@ def feature_information(T_CO: np.ndarray, p_O: np.ndarray, p_C: np.ndarray,
 def surface_information(T_CO: np.ndarray, scene_C: np.ndarray,
                         points_O: np.ndarray, normals_O: np.ndarray,
                         tree: cKDTree, *, threshold: float,
-                        depth_sigma_coefficient: float):
+                        depth_sigma_coefficient: float,
+                        free_twist: np.ndarray | None = None):
     """(6x6 information, chi^2, dof) of the point-to-plane distances of the
     depth points ``scene_C`` paired within ``threshold`` with the model
-    surface at the pose ``T_CO``."""
+    surface at the pose ``T_CO``. With ``free_twist`` (a unit twist [w; v]
+    in O, such as a turn of revolution, ``symmetry.revolution_twist``) the
+    information is blind to motion along it: a model a millimetre out of
+    round, its points taken as independent, would otherwise claim a turn
+    that the true surface cannot show."""
     R, t = T_CO[:3, :3], T_CO[:3, 3]
     q_O = np.einsum("ji,nj->ni", R, scene_C - t)
     distance, index = tree.query(q_O, distance_upper_bound=threshold)
@@ -89,6 +94,9 @@ def surface_information(T_CO: np.ndarray, scene_C: np.ndarray,
     variance = (depth_sigma_coefficient * s[:, 2] ** 2 * along) ** 2
     J = point_to_plane_jacobian(q, n)
     H = np.einsum("ni,n,nj->ij", J, 1.0 / variance, J)
+    if free_twist is not None:
+        P = np.eye(6) - np.outer(free_twist, free_twist)
+        H = P @ H @ P
     return H, float(np.sum(r ** 2 / variance)), len(r)
 
 
