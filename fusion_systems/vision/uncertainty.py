@@ -26,6 +26,7 @@ from pydrake.common.eigen_geometry import AngleAxis
 from pydrake.math import RigidTransform, RotationMatrix
 from scipy.spatial import cKDTree
 
+from fusion_systems.pose_fitting.prior import blind_projection
 from fusion_systems.vision.camera import CameraIntrinsics
 from fusion_systems.vision.geometry import point_to_plane_jacobian
 
@@ -72,9 +73,10 @@ def surface_information(T_CO: np.ndarray, scene_C: np.ndarray,
                         free_twist: np.ndarray | None = None):
     """(6x6 information, chi^2, dof) of the point-to-plane distances of the
     depth points ``scene_C`` paired within ``threshold`` with the model
-    surface at the pose ``T_CO``. With ``free_twist`` (a unit twist [w; v]
-    in O, such as a turn of revolution, ``symmetry.revolution_twist``) the
-    information is blind to motion along it: a model a millimetre out of
+    surface at the pose ``T_CO``. With ``free_twist`` (the twist [w; v] in
+    O of a turn of revolution, ``symmetry.revolution_twist``) the
+    information is blind to that turn (``prior.blind_projection``, as the
+    contact fits' ``revolution_turn_from_prior``): a model a millimetre out of
     round, its points taken as independent, would otherwise claim a turn
     that the true surface cannot show."""
     R, t = T_CO[:3, :3], T_CO[:3, 3]
@@ -95,8 +97,8 @@ def surface_information(T_CO: np.ndarray, scene_C: np.ndarray,
     J = point_to_plane_jacobian(q, n)
     H = np.einsum("ni,n,nj->ij", J, 1.0 / variance, J)
     if free_twist is not None:
-        P = np.eye(6) - np.outer(free_twist, free_twist)
-        H = P @ H @ P
+        Pi = blind_projection(free_twist)
+        H = Pi.T @ H @ Pi
     return H, float(np.sum(r ** 2 / variance)), len(r)
 
 
