@@ -42,7 +42,7 @@ def _placed(summary: dict | None) -> str:
 
 def trial_table(results: Path) -> None:
     rows = []
-    for name in ("default", "ideal"):
+    for name in ("default", "ideal", "arm_calibrated"):
         summary = _load_summary(results, name)
         if summary is None:
             continue
@@ -101,34 +101,58 @@ def reality_gap_table(results: Path) -> None:
     print()
 
 
-def sweep_record(directory: Path) -> tuple[dict | None, str]:
+def _complete_seeds(trials: list[dict]) -> set[int]:
+    """The seeds whose runs, fused and vision only, are both in ``trials``."""
+    from fusion_systems.sweep import run_key
+
+    runs = {run_key(t) for t in trials}
+    return {seed for seed, _ in runs if {(seed, True), (seed, False)} <= runs}
+
+
+def sweep_record(directory: Path, seeds: set[int] | None = None
+                 ) -> tuple[dict | None, str]:
     """The sweep's ``sweep.json``; for a sweep stopped before its end (no
     sweep.json yet), :func:`sweep_summary` of the seeds whose runs, fused
     and vision only, are both in ``trials.jsonl``, and a note of how many
-    of the sweep's seeds that is."""
+    of the sweep's seeds that is. With ``seeds``, the summary of those of
+    them only (and a note naming them)."""
     from fusion_systems.sweep import (CONFIG_FILE, SUMMARY_FILE, TRIALS_FILE,
-                                      read_trials, run_key, sweep_summary)
+                                      read_trials, sweep_summary)
 
-    if (directory / SUMMARY_FILE).is_file():
+    if seeds is None and (directory / SUMMARY_FILE).is_file():
         return json.loads((directory / SUMMARY_FILE).read_text()), ""
     if not (directory / TRIALS_FILE).is_file():
         return None, ""
     trials = read_trials(directory / TRIALS_FILE)
-    runs = {run_key(t) for t in trials}
-    done = {seed for seed, _ in runs if {(seed, True), (seed, False)} <= runs}
-    planned = json.loads((directory / CONFIG_FILE).read_text())["trials"]
+    done = _complete_seeds(trials)
+    if seeds is not None:
+        done &= seeds
+        note = f"seeds {min(done)}-{max(done)}, {len(done)} trials" if done else ""
+    else:
+        planned = json.loads((directory / CONFIG_FILE).read_text())["trials"]
+        note = f"unfinished: {len(done)} of its {planned} seeds"
+    if not done:
+        return None, ""
     record = sweep_summary(sorted(
         (t for t in trials if int(t["seed"]) in done),
         key=lambda t: (int(t["seed"]), not t["rectifier"]["enabled"])))
-    return record, f"unfinished: {len(done)} of its {planned} seeds"
+    return record, note
 
 
-def sweep_table(results: Path) -> None:
-    record, note = sweep_record(results / "sweep")
+def sweep_table(results: Path, name: str = "sweep", heading: str = "The sweep",
+                seeds_of: str | None = None) -> None:
+    """The sweep ``results/<name>``'s row; with ``seeds_of``, on the seeds
+    the sweep ``results/<seeds_of>`` completed only."""
+    seeds = None
+    if seeds_of is not None:
+        seeds = _complete_seeds(_trials_of(results / seeds_of))
+        if not seeds:
+            return
+    record, note = sweep_record(results / name, seeds)
     if record is None:
         return
-    if note:
-        print(f"The sweep ({note}):\n")
+    if note or heading != "The sweep":
+        print(f"{heading}{f' ({note})' if note else ''}:\n")
     hold = record["median_over_hold"]
 
     def success_rate(fused: bool) -> float:
@@ -442,6 +466,9 @@ def main(argv=None) -> int:
     comparison_table(args.results, "sweep_place_from_latest",
                      "Placing from the latest estimate "
                      "(place_from_latest off / on)", "sweep")
+    for name, setting in (("sweep", "off"), ("sweep_arm_calibrated", "on")):
+        sweep_table(args.results, name, "The arm calibrated against the camera "
+                    f"(arm_calibration {setting})", seeds_of="sweep_arm_calibrated")
     return 0
 
 

@@ -25,7 +25,7 @@ from pydrake.math import RigidTransform
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import ModelInstanceIndex
 
-from fusion_systems.paths import YCB_MODELS_DIR, make_parser, ycb_dirs, ycb_mesh_path
+from fusion_systems.paths import MODELS_DIR, YCB_MODELS_DIR, make_parser, ycb_dirs, ycb_mesh_path
 
 OBJECT_BODY_NAME = "object"
 
@@ -321,13 +321,23 @@ CHECKERBOARD = Checkerboard()
 
 
 def AddCheckerboard(plant: MultibodyPlant,
-                    X_WBoard: RigidTransform | None = None
+                    X_WBoard: RigidTransform | None = None, *,
+                    parent=None, model_name: str | None = None
                     ) -> ModelInstanceIndex:
     """Adds the visual-only checkerboard of :data:`CHECKERBOARD`
     (``models/checkerboard/checkerboard.sdf``), welded at ``X_WBoard``
-    (default ``CHECKERBOARD.X_WBoard``)."""
+    (default ``CHECKERBOARD.X_WBoard``) to ``parent`` (default: the world
+    frame; then ``X_WBoard`` is the board's pose in that frame), as the
+    model instance ``model_name`` (default: the file's, "checkerboard")."""
     X_WBoard = CHECKERBOARD.X_WBoard if X_WBoard is None else X_WBoard
-    (instance,) = make_parser(plant).AddModels(url=CHECKERBOARD_SDF_URL)
-    plant.WeldFrames(plant.world_frame(),
+    parser = make_parser(plant)
+    if model_name is None:
+        (instance,) = parser.AddModels(url=CHECKERBOARD_SDF_URL)
+    else:
+        sdf = (MODELS_DIR / "checkerboard" / "checkerboard.sdf").read_text()
+        (instance,) = parser.AddModelsFromString(
+            sdf.replace('<model name="checkerboard">',
+                        f'<model name="{model_name}">'), "sdf")
+    plant.WeldFrames(plant.world_frame() if parent is None else parent,
                      plant.GetFrameByName("checkerboard", instance), X_WBoard)
     return instance

@@ -29,7 +29,8 @@ from pydrake.visualization import VisualizationConfig
 
 from fusion_systems import hand
 from fusion_systems import objects as catalogue
-from fusion_systems.contact_sensing.configs import (ContactLocaliserConfig,
+from fusion_systems.contact_sensing.configs import (ArmCalibrationConfig,
+                                                    ContactLocaliserConfig,
                                                     JointEncoderConfig,
                                                     KinematicErrorConfig,
                                                     WrenchCompensationConfig)
@@ -387,6 +388,11 @@ class Scenario:
     # How the robot's kinematic model differs from the real hand-arm.
     kinematic_error: KinematicErrorConfig = dataclasses.field(
         default_factory=KinematicErrorConfig)
+
+    # The arm's joint zeros calibrated against the camera before the trial
+    # (the checkerboard on the hand); off by default.
+    arm_calibration: ArmCalibrationConfig = dataclasses.field(
+        default_factory=ArmCalibrationConfig)
 
     # Contact localisation from the compensated wrenches through the
     # robot's kinematic model, with its own fingertip model (its period is

@@ -53,6 +53,8 @@ from pydrake.visualization import ApplyVisualizationConfig
 from fusion_systems import hand, objects
 from fusion_systems.grasping.phases import Phase
 from fusion_systems.grasping.poses import shape_of_points
+from fusion_systems.grasping.simulated_arm_calibration import (
+    ArmCalibrationReport, CalibrateArm)
 from fusion_systems.model_store.database import ModelDatabase
 from fusion_systems.model_store.record import ObjectModel
 from fusion_systems.paths import make_parser
@@ -327,6 +329,9 @@ class FusionStationHandles:
         calibration: the checkerboard calibration's result.
         p_W_target: where the object is to be placed.
         finger_names: the fingers, in the order of every per-finger port.
+        tracking: the tracking part (``scenario.tracking.enabled``).
+        arm_calibration: what the arm's joint-zero calibration did
+            (``scenario.arm_calibration.enabled``).
     """
 
     hardware: FusionHardwareHandles
@@ -345,6 +350,7 @@ class FusionStationHandles:
     p_W_target: np.ndarray
     finger_names: tuple[str, ...] = hand.FINGER_NAMES
     tracking: "TrackingHandles | None" = None
+    arm_calibration: ArmCalibrationReport | None = None
 
     @property
     def plant(self) -> MultibodyPlant:
@@ -560,6 +566,17 @@ def AddFusionPipeline(builder: DiagramBuilder, hardware: Diagram,
     shape = (None if scenario.vision.model.source == "reference_views"
              else shape_of_points(model.name, model.points_O))
     kinematics = MakeRobotKinematics(scenario)
+    arm_calibration = None
+    if scenario.arm_calibration.enabled:
+        # Before the trial, against the camera's checkerboard calibration
+        # (the scenario's injected error models what the camera's pose
+        # carries afterwards).
+        arm_calibration = CalibrateArm(
+            kinematics, camera=scenario.cameras[scenario.vision.camera],
+            X_WC=calibration.X_WC, encoders=scenario.joint_encoders,
+            config=dataclasses.replace(
+                scenario.arm_calibration,
+                seed=_seed(scenario, "kinematic_error")))
     controller = builder.AddNamedSystem("controller", GraspController(
         scenario.controller, shape=shape, kinematics=kinematics))
     vision = _AddVision(builder, hardware, scenario, controller, model,
@@ -626,7 +643,7 @@ def AddFusionPipeline(builder: DiagramBuilder, hardware: Diagram,
         X_WC_calibrated=calibration.X_WC, X_WC_believed=X_WC_believed,
         calibration=calibration,
         p_W_target=np.asarray(scenario.controller.p_W_target, float),
-        tracking=tracking)
+        tracking=tracking, arm_calibration=arm_calibration)
 
 
 @dataclasses.dataclass

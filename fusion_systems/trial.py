@@ -243,7 +243,7 @@ def _summary(scenario: Scenario, scenario_name: str, diagram, context,
         handles.controller.GetMyContextFromRoot(context))
     translation_m, rotation_rad = scenario.sample_calibration_error()
     recognised = np.flatnonzero(log.vision_valid > 0.5)
-    return {
+    summary = {
         "scenario": scenario_name,
         "seed": scenario.random_seed,
         "object": scenario.object.name,
@@ -291,6 +291,11 @@ def _summary(scenario: Scenario, scenario_name: str, diagram, context,
             "injected_rotation_deg": round(math.degrees(rotation_rad), 3),
         },
     }
+    if handles.arm_calibration is not None:
+        # The joint zeros the robot fitted before the trial; the palm errors
+        # (the model's against the real arm's) are for scoring only.
+        summary["arm_calibration"] = handles.arm_calibration.summary()
+    return summary
 
 
 def run_trial(scenario: Scenario, *, scenario_name: str = "",

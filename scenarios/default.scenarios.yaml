@@ -186,6 +186,17 @@ Defaults: {}
 Default:
   <<: [*paper_experiment, *vision_acquired, *ft_calibration, *compliant_tips, *tip_model, *kinematics, *support_plane]
 
+# Default with the arm calibrated first: the checkerboard, mounted on the
+# hand, is seen from the camera in 40 arm configurations; the fit of the
+# encoders' angles and the board's corners corrects the robot's model's
+# joint zeros (fusion_systems/grasping/arm_calibration.py). The link-length
+# errors stay in the model; the camera's injected 3 cm / 2 deg error is
+# what its pose carries after the calibration.
+ArmCalibrated:
+  <<: [*paper_experiment, *vision_acquired, *ft_calibration, *compliant_tips, *tip_model, *kinematics, *support_plane]
+  arm_calibration:
+    enabled: true
+
 # Default with active touch (beyond the paper): the can's pinch hardly
 # sees the slide along the approach, so the middle finger first probes the
 # can's near side, the approach is planned from where it touched, and the

@@ -87,3 +87,38 @@ def test_placement_table_puts_each_run_s_four_placements_on_one_row(
     assert rows == [
         "| shove_seed1 | 2.4 mm, 1.2° | 11.75 mm, miss / 4.1 mm, success | "
         "failed (transport: lost the object) / – |"]
+
+
+def _sweep_run(seed, fused, translation_mm, placed_mm):
+    hold = {"fused": {"median_translation_mm": translation_mm},
+            "vision": {"median_translation_mm": 20.0}}
+    return {"seed": seed, "rectifier": {"enabled": fused}, "success": placed_mm <= 5,
+            "placement_error_mm": placed_mm, "hold": hold, "hold_in_palm": hold}
+
+
+def test_a_sweep_is_compared_on_the_seeds_another_completed(tmp_path, capsys):
+    # The 50-trial sweep beside a shorter one with a setting changed: the
+    # longer one's row is over the seeds both ran, each seed's two runs.
+    from fusion_systems.sweep import TRIALS_FILE, append_trial
+
+    tables = load_module(PROJECT_ROOT / "benchmarks" / "results_tables.py",
+                         "results_tables")
+    for name, seeds, translation in (("sweep", range(5), 5.0),
+                                     ("sweep_arm_calibrated", range(2), 2.0)):
+        (tmp_path / name).mkdir()
+        for seed in seeds:
+            for fused in (True, False):
+                append_trial(tmp_path / name / TRIALS_FILE, _sweep_run(
+                    seed, fused, translation + seed, 4.0 + 2 * seed))
+    # Seed 2 of the short one ran fused only: not a completed seed.
+    append_trial(tmp_path / "sweep_arm_calibrated" / TRIALS_FILE,
+                 _sweep_run(2, True, 1.0, 1.0))
+    for name in ("sweep", "sweep_arm_calibrated"):
+        tables.sweep_table(tmp_path, name, name, seeds_of="sweep_arm_calibrated")
+    out = capsys.readouterr().out
+    assert "sweep (seeds 0-1, 2 trials):" in out
+    assert "sweep_arm_calibrated (seeds 0-1, 2 trials):" in out
+    rows = [line for line in out.splitlines() if line.startswith("| 2 |")]
+    # Success: seed 0 placed 4 mm, seed 1 6 mm; medians 5.5 and 2.5 mm.
+    assert rows[0].startswith("| 2 | 50 % | 50 % | 5.50 / 20.00 |")
+    assert rows[1].startswith("| 2 | 50 % | 50 % | 2.50 / 20.00 |")

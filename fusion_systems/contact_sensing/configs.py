@@ -44,6 +44,13 @@ ENCODER_VELOCITY_NOISE_STD = 0.01  # rad/s
 LINK_POSITION_ERROR_STD = 0.5e-3 / math.sqrt(3.0)  # m, per axis
 JOINT_OFFSET_ERROR_STD = math.radians(0.3)  # rad
 
+# The calibration board's mount on the hand (ArmCalibrationConfig): a plate
+# on a bracket 150 mm from the palm, made to ISO 2768-1 class m, which
+# allows +-0.5 mm on lengths 120-400 mm and +-10' on angles whose shorter
+# leg is 120-400 mm; taken as two standard deviations.
+MOUNT_POSITION_ERROR_STD = 0.25e-3  # m, per axis
+MOUNT_ANGLE_ERROR_STD = math.radians(10.0 / 60.0) / 2.0  # rad, per axis
+
 # Fingertip geometry. ISO 2768-1 class m (medium) allows +-0.2 mm on linear
 # sizes 6-30 mm, e.g. the 19 mm tip diameter: the localiser's sphere may be
 # 0.1 mm off in radius and its centre 0.2 mm off the real one.
@@ -158,6 +165,67 @@ class KinematicErrorConfig:
 
     def is_exact(self) -> bool:
         return self.link_position_error_std == 0 and self.joint_offset_error_std == 0
+
+
+@dataclasses.dataclass
+class ArmCalibrationConfig:
+    """Calibrating the arm's joint zeros against the camera before the trial
+    (``grasping.arm_calibration``): the checkerboard mounted on the hand,
+    seen from the vision camera in ``views`` arm configurations drawn around
+    the middle of the workspace; the fit corrects the robot's kinematic
+    model. Off by default."""
+
+    enabled: bool = False
+
+    # Arm configurations drawn; those in which the board is found are used.
+    views: int = 40
+
+    # Encoder readings averaged at each (the arm holds still 1 s at the
+    # encoders' 1 kHz).
+    encoder_samples: int = 1000
+
+    # Each arm joint is turned uniformly within +- this (rad, hand.ARM_JOINTS
+    # order) of the reference configuration.
+    joint_spread: typing.List[float] = dataclasses.field(
+        default_factory=lambda: [0.35, 0.25, 0.35, 0.35])
+
+    # The real mount's error from its design (the simulator draws it from
+    # the seed; the robot's fit takes them as its prior; positive):
+    # MOUNT_POSITION_ERROR_STD and MOUNT_ANGLE_ERROR_STD.
+    mount_position_error_std: float = MOUNT_POSITION_ERROR_STD
+    mount_angle_error_std: float = MOUNT_ANGLE_ERROR_STD
+
+    # The robot's prior on its joint zeros (rad): how well they were set
+    # when the hand-arm was assembled (JOINT_OFFSET_ERROR_STD).
+    joint_zero_prior_std: float = JOINT_OFFSET_ERROR_STD
+
+    # The arm's link-length errors as the robot believes them (m per axis
+    # and joint, LINK_POSITION_ERROR_STD). The fit does not correct them;
+    # they move the board as a mount error partly does, so the fit's prior
+    # on the mount's position holds them as well as the mount's tolerance.
+    link_position_prior_std: float = LINK_POSITION_ERROR_STD
+
+    # Seeds the configurations, the mount's error and the encoders' noise.
+    seed: int = 0
+
+    def __post_init__(self):
+        for name in ("views", "encoder_samples"):
+            if not (isinstance(getattr(self, name), int) and getattr(self, name) >= 1):
+                raise ValueError(f"{name} must be an int >= 1, got "
+                                 f"{getattr(self, name)!r}")
+        if (len(self.joint_spread) != 4 or not all(
+                isinstance(v, (int, float)) and 0 <= v < math.pi
+                for v in self.joint_spread)):
+            raise ValueError("joint_spread must be 4 angles in [0, pi) (rad), "
+                             f"got {self.joint_spread!r}")
+        _check_nonnegative(self, ("link_position_prior_std",))
+        for name in ("mount_position_error_std", "mount_angle_error_std",
+                     "joint_zero_prior_std"):
+            # Each is also a prior of the fit: no mount or zero is exact.
+            if not getattr(self, name) > 0:
+                raise ValueError(f"{name} must be positive, got "
+                                 f"{getattr(self, name)!r}")
+        _check_seed(self.seed)
 
 
 @dataclasses.dataclass

@@ -37,6 +37,30 @@ class IkResult:
     angle_error: float
 
 
+def _move_joint_frame(plant: MultibodyPlant, context, joint, dp: np.ndarray,
+                      angle: float) -> bool:
+    """Moves ``joint``'s frame on its parent by ``dp`` and turns it about
+    the joint axis by ``angle`` in ``context``, so that FK at q is the old
+    FK at q + angle; through the child frame when the parent frame is a
+    body frame. False if neither frame can be moved."""
+    axis = (joint.revolute_axis() if joint.type_name() == "revolute"
+            else np.array([0.0, 0.0, 1.0]))
+    R_offset = RotationMatrix(AngleAxis(angle, axis))
+    parent, child = joint.frame_on_parent(), joint.frame_on_child()
+    if isinstance(parent, FixedOffsetFrame):
+        X_PF = parent.GetPoseInParentFrame(context)
+        parent.SetPoseInParentFrame(context, RigidTransform(
+            X_PF.rotation() @ R_offset, X_PF.translation() + dp))
+    elif isinstance(child, FixedOffsetFrame):
+        # X_FM(q + a) X_MC = X_FM(q) (R(a) X_MC): turn and move M in C.
+        X_CM = child.GetPoseInParentFrame(context)
+        X_MC = RigidTransform(R_offset) @ X_CM.inverse() @ RigidTransform(-dp)
+        child.SetPoseInParentFrame(context, X_MC.inverse())
+    else:
+        return False
+    return True
+
+
 def ApplyKinematicErrors(plant: MultibodyPlant, context, model: ModelInstanceIndex,
                          config: KinematicErrorConfig) -> dict:
     """Perturbs the joint frames of ``model`` in ``context`` (a parameter
@@ -66,20 +90,7 @@ def ApplyKinematicErrors(plant: MultibodyPlant, context, model: ModelInstanceInd
             angle = float(rng.standard_normal() * config.joint_offset_error_std)
         if config.is_exact():
             continue
-        axis = (joint.revolute_axis() if joint.type_name() == "revolute"
-                else np.array([0.0, 0.0, 1.0]))
-        R_offset = RotationMatrix(AngleAxis(angle, axis))
-        parent, child = joint.frame_on_parent(), joint.frame_on_child()
-        if isinstance(parent, FixedOffsetFrame):
-            X_PF = parent.GetPoseInParentFrame(context)
-            parent.SetPoseInParentFrame(context, RigidTransform(
-                X_PF.rotation() @ R_offset, X_PF.translation() + dp))
-        elif isinstance(child, FixedOffsetFrame):
-            # X_FM(q + a) X_MC = X_FM(q) (R(a) X_MC): turn and move M in C.
-            X_CM = child.GetPoseInParentFrame(context)
-            X_MC = RigidTransform(R_offset) @ X_CM.inverse() @ RigidTransform(-dp)
-            child.SetPoseInParentFrame(context, X_MC.inverse())
-        else:
+        if not _move_joint_frame(plant, context, joint, dp, angle):
             continue
         errors[joint.name()] = (dp, angle)
     return errors
@@ -109,12 +120,38 @@ class HandArmKinematics:
         self.joint_errors = ApplyKinematicErrors(self.plant, self.context, self.model,
                                                  self.kinematic_error)
         self._ik_context = self.context.Clone()
+        # What a calibration corrected (correct_joint_zeros), rad by joint.
+        self.joint_zero_corrections: dict = {}
         self.palm_frame = self.plant.GetFrameByName(hand.PALM_BODY, self.model)
         self.X_WBase = X_WBase
         names = hand.actuated_joint_names(self.plant, self.model)
         starts = [self.plant.GetJointByName(j, self.model).position_start() for j in names]
         if names != hand.ALL_JOINTS or starts != list(range(len(names))):
             raise RuntimeError("hand-arm joints are not in hand.ALL_JOINTS order")
+
+    def correct_joint_zeros(self, offsets: dict) -> None:
+        """Corrects the model's joint zeros (a calibration's result): FK at
+        q becomes the uncorrected model's FK at q + ``offsets[joint]`` (rad,
+        by joint name), in this model's context and in every context made
+        from it afterwards (``CreateModelContext``), IK included.
+
+        Raises:
+            ValueError: on a name that is not a revolute joint of the
+                hand-arm, or an offset that is not finite.
+        """
+        for name, angle in offsets.items():
+            if not (self.plant.HasJointNamed(name, self.model)
+                    and self.plant.GetJointByName(name, self.model).type_name()
+                    == "revolute"):
+                raise ValueError(f"offsets: {name!r} is not a revolute joint "
+                                 "of the hand-arm")
+            if not np.isfinite(angle):
+                raise ValueError(f"offsets[{name!r}] must be finite, got {angle!r}")
+            joint = self.plant.GetJointByName(name, self.model)
+            for context in (self.context, self._ik_context):
+                _move_joint_frame(self.plant, context, joint, np.zeros(3),
+                                  float(angle))
+        self.joint_zero_corrections = dict(offsets)
 
     def palm_pose(self, q: np.ndarray) -> RigidTransform:
         """X_WP at joint angles ``q``."""

@@ -94,6 +94,39 @@ def _black_corner_first(gray: np.ndarray, X_CBoard: RigidTransform,
     return first <= last
 
 
+def find_checkerboard(rgb: np.ndarray, intrinsics: CameraIntrinsics,
+                      board: Checkerboard = CHECKERBOARD
+                      ) -> tuple[np.ndarray, RigidTransform]:
+    """The board's inner corners in ``rgb`` (sub-pixel, (N, 2), in
+    ``board.corners_Board()`` order) and its pose in the camera from them
+    (PnP), steps 1-2 of the module doc.
+
+    Raises:
+        CalibrationError: if the board is not found or PnP fails.
+    """
+    gray = cv2.cvtColor(np.ascontiguousarray(rgb[:, :, :3]), cv2.COLOR_RGB2GRAY)
+    found, corners = cv2.findChessboardCorners(
+        gray, board.pattern_size,
+        flags=cv2.CALIB_CB_ADAPTIVE_THRESH | cv2.CALIB_CB_NORMALIZE_IMAGE)
+    if not found:
+        raise CalibrationError(
+            f"checkerboard with {board.pattern_size} inner corners not found")
+    criteria = (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_MAX_ITER, 50, 1e-3)
+    corners = cv2.cornerSubPix(gray, corners, (5, 5), (-1, -1), criteria)
+    corners = corners.reshape(-1, 2).astype(np.float64)
+    K = intrinsics.K
+    p_Board = board.corners_Board()
+    for candidate in (corners, corners[::-1]):
+        ok, rvec, tvec = cv2.solvePnP(p_Board, candidate, K, None,
+                                      flags=cv2.SOLVEPNP_ITERATIVE)
+        if not ok:
+            continue
+        X = _to_transform(rvec, tvec)
+        if _black_corner_first(gray, X, K, board):
+            return candidate, X
+    raise CalibrationError("solvePnP failed on the checkerboard corners")
+
+
 def calibrate_camera(rgb: np.ndarray, depth: np.ndarray | None,
                      intrinsics: CameraIntrinsics, *,
                      board: Checkerboard = CHECKERBOARD,
@@ -121,30 +154,7 @@ def calibrate_camera(rgb: np.ndarray, depth: np.ndarray | None,
         raise ValueError(f"rgb is {rgb.shape[:2]}, intrinsics say "
                          f"{(intrinsics.height, intrinsics.width)}")
     X_WBoard = board.X_WBoard if X_WBoard is None else X_WBoard
-    gray = cv2.cvtColor(np.ascontiguousarray(rgb[:, :, :3]), cv2.COLOR_RGB2GRAY)
-    found, corners = cv2.findChessboardCorners(
-        gray, board.pattern_size,
-        flags=cv2.CALIB_CB_ADAPTIVE_THRESH | cv2.CALIB_CB_NORMALIZE_IMAGE)
-    if not found:
-        raise CalibrationError(
-            f"checkerboard with {board.pattern_size} inner corners not found")
-    criteria = (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_MAX_ITER, 50, 1e-3)
-    corners = cv2.cornerSubPix(gray, corners, (5, 5), (-1, -1), criteria)
-    corners = corners.reshape(-1, 2).astype(np.float64)
-    K = intrinsics.K
-    p_Board = board.corners_Board()
-    X_CBoard = None
-    for candidate in (corners, corners[::-1]):
-        ok, rvec, tvec = cv2.solvePnP(p_Board, candidate, K, None,
-                                      flags=cv2.SOLVEPNP_ITERATIVE)
-        if not ok:
-            continue
-        X = _to_transform(rvec, tvec)
-        if _black_corner_first(gray, X, K, board):
-            X_CBoard, corners = X, candidate
-            break
-    if X_CBoard is None:
-        raise CalibrationError("solvePnP failed on the checkerboard corners")
+    corners, X_CBoard = find_checkerboard(rgb, intrinsics, board)
     X_CBoard_pnp = X_CBoard
 
     n_depth = 0
@@ -154,8 +164,8 @@ def calibrate_camera(rgb: np.ndarray, depth: np.ndarray | None,
             X_CBoard, corners, np.asarray(depth, float), intrinsics, board)
     X_WC = X_WBoard @ X_CBoard.inverse()
     X_WC_pnp = X_WBoard @ X_CBoard_pnp.inverse()
-    p_C = X_CBoard.multiply(p_Board.T).T
-    uv = (K @ p_C.T).T
+    p_C = X_CBoard.multiply(board.corners_Board().T).T
+    uv = (intrinsics.K @ p_C.T).T
     reproj = np.sqrt(np.mean(np.sum((uv[:, :2] / uv[:, 2:] - corners) ** 2, 1)))
     errors = {}
     if X_WC_true is not None:

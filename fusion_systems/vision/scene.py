@@ -36,6 +36,7 @@ from fusion_systems.vision.camera import (CameraIntrinsics, camera_X_WC,
 TABLE_NAME = "table"
 HAND_ARM_NAME = "hand_arm"
 CHECKERBOARD_NAME = "checkerboard"
+HAND_CHECKERBOARD_NAME = "hand_checkerboard"
 OCCLUDER_NAME = "occluder"
 
 
@@ -110,7 +111,8 @@ class _Renderer:
     def __init__(self, object_names: Sequence[str], config: CameraConfig,
                  checkerboard: bool, occluder_keys: Sequence[tuple],
                  add_extra: Callable[[MultibodyPlant], None] | None,
-                 renderer_params: RenderEngineVtkParams, with_hand: bool):
+                 renderer_params: RenderEngineVtkParams, with_hand: bool,
+                 X_PBoard: RigidTransform | None = None):
         builder = DiagramBuilder()
         plant, scene_graph = AddMultibodyPlantSceneGraph(builder, 0.0)
         labels: dict[int, str] = {}
@@ -147,6 +149,11 @@ class _Renderer:
             self._hand = hand_arm_model.AddHandArm(plant)
             note([plant.get_body(BodyIndex(i))
                   for i in range(before, plant.num_bodies())], HAND_ARM_NAME)
+            if X_PBoard is not None:
+                palm = plant.GetBodyByName(hand_arm_model.PALM_BODY, self._hand)
+                note(_bodies(plant, catalogue.AddCheckerboard(
+                    plant, X_PBoard, parent=palm.body_frame(),
+                    model_name=HAND_CHECKERBOARD_NAME)), HAND_CHECKERBOARD_NAME)
         if add_extra is not None:
             before = plant.num_bodies()
             add_extra(plant)
@@ -216,7 +223,8 @@ def render_scene(objects: Sequence[tuple[str, RigidTransform]], *,
                  extra: Sequence[Occluder] | Callable[[MultibodyPlant], None]
                  | None = None,
                  renderer_params: RenderEngineVtkParams | None = None,
-                 hand_q: np.ndarray | None = None) -> RenderedView:
+                 hand_q: np.ndarray | None = None,
+                 hand_board: RigidTransform | None = None) -> RenderedView:
     """Renders the table with ``objects`` at their poses from the camera.
 
     Args:
@@ -236,6 +244,9 @@ def render_scene(objects: Sequence[tuple[str, RigidTransform]], *,
         hand_q: when given, the hand-arm (welded at the origin of W, as in
             the scenarios) at these joint angles (hand.ALL_JOINTS order);
             its pixels get the label ``"hand_arm"``.
+        hand_board: with ``hand_q``, the calibration checkerboard
+            (``objects.CHECKERBOARD``) mounted on the palm at this pose
+            X_PBoard in the palm frame (label ``"hand_checkerboard"``).
 
     Returns:
         The ``RenderedView``.
@@ -272,14 +283,17 @@ def render_scene(objects: Sequence[tuple[str, RigidTransform]], *,
     if not isinstance(params, RenderEngineVtkParams):
         raise ValueError("renderer_params must be a RenderEngineVtkParams, got "
                          f"{renderer_params!r}")
+    if hand_board is not None and hand_q is None:
+        raise ValueError("hand_board needs hand_q: the board is on the hand")
     key = (tuple(names), _config_key(config), bool(checkerboard),
            tuple(o.key() for o in occluders), yaml_dump_typed(params),
-           hand_q is not None)
+           hand_q is not None, None if hand_board is None else
+           tuple(np.round(hand_board.GetAsMatrix34(), 12).ravel()))
     renderer = None if add_extra else _CACHE.get(key)
     if renderer is None:
         renderer = _Renderer(names, config, checkerboard,
                              [o.key() for o in occluders], add_extra, params,
-                             hand_q is not None)
+                             hand_q is not None, hand_board)
         if add_extra is None:
             _CACHE[key] = renderer
             while len(_CACHE) > _CACHE_SIZE:
