@@ -7,6 +7,7 @@ results`` writes into a results directory (missing files are skipped).
 import argparse
 import importlib.util
 import json
+import statistics
 import sys
 from pathlib import Path
 
@@ -282,7 +283,8 @@ def tracking_table(results: Path) -> None:
     """README's tracking table: each tracking scenario's estimates, the
     filter with contact-only fits beside it."""
     rows = []
-    for name in ("push", "slip", "regrip", "ideal_push"):
+    for name in ("push", "slip", "regrip", "ideal_push", "push_arm_calibrated",
+                 "slip_arm_calibrated"):
         summary = _load_summary(results, name)
         if summary is None:
             continue
@@ -431,6 +433,29 @@ def placement_table(results: Path) -> None:
                   "placed, filter driving (latched / latest)"], rows)
 
 
+def arm_calibration_table(results: Path, name: str = "sweep_arm_calibrated"
+                          ) -> None:
+    """What the arm's calibration left at the palm in each of the sweep's
+    seeds (its fused and vision-only runs share the seed's session), and
+    the median over them."""
+    sessions = {int(t["seed"]): t["arm_calibration"]
+                for t in _trials_of(results / name) if t.get("arm_calibration")}
+    if not sessions:
+        return
+    keys = ("palm_error_before_mm", "palm_error_after_mm",
+            "palm_rotation_before_deg", "palm_rotation_after_deg")
+    rows = [f"| {seed} | {s['status']} | "
+            + " | ".join(_cell(s[k], 2) for k in keys) + " |"
+            for seed, s in sorted(sessions.items())]
+    rows.append("| median | | " + " | ".join(
+        _cell(statistics.median(s[k] for s in sessions.values()), 2)
+        for k in keys) + " |")
+    print(f"The arm's calibration in {name}, the palm over 50 held-out "
+          "configurations:\n")
+    _print_table(["seed", "status", "palm before (mm)", "palm after (mm)",
+                  "palm before (deg)", "palm after (deg)"], rows)
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("results", type=Path)
@@ -469,6 +494,7 @@ def main(argv=None) -> int:
     for name, setting in (("sweep", "off"), ("sweep_arm_calibrated", "on")):
         sweep_table(args.results, name, "The arm calibrated against the camera "
                     f"(arm_calibration {setting})", seeds_of="sweep_arm_calibrated")
+    arm_calibration_table(args.results)
     return 0
 
 

@@ -325,10 +325,10 @@ def AddCheckerboard(plant: MultibodyPlant,
                     parent=None, model_name: str | None = None
                     ) -> ModelInstanceIndex:
     """Adds the visual-only checkerboard of :data:`CHECKERBOARD`
-    (``models/checkerboard/checkerboard.sdf``), welded at ``X_WBoard``
-    (default ``CHECKERBOARD.X_WBoard``) to ``parent`` (default: the world
-    frame; then ``X_WBoard`` is the board's pose in that frame), as the
-    model instance ``model_name`` (default: the file's, "checkerboard")."""
+    (``models/checkerboard/checkerboard.sdf``), welded to ``parent``
+    (default: the world frame) with ``X_WBoard`` its pose in that frame
+    (default ``CHECKERBOARD.X_WBoard``), as the model instance
+    ``model_name`` (default: the file's, "checkerboard")."""
     X_WBoard = CHECKERBOARD.X_WBoard if X_WBoard is None else X_WBoard
     parser = make_parser(plant)
     if model_name is None:

@@ -22,6 +22,7 @@ from fusion_systems.metrics import transform_error
 from fusion_systems.objects import CHECKERBOARD
 from fusion_systems.vision.camera import (CameraIntrinsics, camera_X_WC,
                                           kinect_camera_config, look_at)
+from fusion_systems.vision.scene import render_scene
 
 CAMERA = kinect_camera_config()
 K = CameraIntrinsics.from_config(CAMERA).K
@@ -162,6 +163,11 @@ def test_the_rendered_session_brings_the_palm_within_a_millimetre():
     assert model.joint_zero_corrections == report.result.joint_offsets
     record = report.summary()
     assert set(record["joint_offsets_deg"]) == set(hand.ARM_JOINTS)
+
+
+def test_the_hand_board_needs_the_hand():
+    with pytest.raises(ValueError, match="hand_board needs hand_q"):
+        render_scene([], hand_board=X_PBOARD_NOMINAL)
 
 
 def test_a_session_that_sees_no_board_leaves_the_model_as_it_was():

@@ -122,3 +122,24 @@ def test_a_sweep_is_compared_on_the_seeds_another_completed(tmp_path, capsys):
     # Success: seed 0 placed 4 mm, seed 1 6 mm; medians 5.5 and 2.5 mm.
     assert rows[0].startswith("| 2 | 50 % | 50 % | 5.50 / 20.00 |")
     assert rows[1].startswith("| 2 | 50 % | 50 % | 2.50 / 20.00 |")
+
+
+def test_arm_calibration_table_gives_each_seed_s_session_once(tmp_path, capsys):
+    # A seed's fused and vision-only runs share one calibration session.
+    from fusion_systems.sweep import TRIALS_FILE, append_trial
+
+    tables = load_module(PROJECT_ROOT / "benchmarks" / "results_tables.py",
+                         "results_tables")
+    (tmp_path / "sweep_arm_calibrated").mkdir()
+    for seed, after in ((0, 0.5), (1, 1.5), (2, 0.7)):
+        for fused in (True, False):
+            run = _sweep_run(seed, fused, 2.0, 4.0)
+            run["arm_calibration"] = {
+                "status": "calibrated", "palm_error_before_mm": 4.0,
+                "palm_error_after_mm": after, "palm_rotation_before_deg": 0.5,
+                "palm_rotation_after_deg": 0.1}
+            append_trial(tmp_path / "sweep_arm_calibrated" / TRIALS_FILE, run)
+    tables.arm_calibration_table(tmp_path)
+    rows = _printed_rows(capsys, "| ")
+    assert len(rows) == 1 + 3 + 1  # header, one row per seed, the median
+    assert rows[-1] == "| median | | 4.00 | 0.70 | 0.50 | 0.10 |"
