@@ -26,7 +26,9 @@ share inside the 99 % ellipsoid, whole and for the rotation and the
 translation), and on a model with an axis of revolution
 (``pose_fitting.symmetry``, the 330 ml can) the turn about it: the median
 of its error and of its claimed standard deviation, and the share of
-samples within the turn's own 99 % interval.
+samples within the turn's own 99 % interval; and how long its
+translation errors last (``metrics.error_correlation_time``, the
+``tracking.vision_correlation_s`` a user sets from the vision streams').
 
 Usage:
     python benchmarks/consistency.py [--scenario_name Push]
@@ -44,7 +46,8 @@ from fusion_systems import hand
 from fusion_systems.cli.arguments import (add_scenario_arguments,
                                           check_json_path, loaded_scenario,
                                           report)
-from fusion_systems.metrics import CONSISTENCY_LEVEL, covariance_consistency
+from fusion_systems.metrics import (CONSISTENCY_LEVEL, covariance_consistency,
+                                    error_correlation_time)
 from fusion_systems.pose_fitting.model_index import model_index
 from fusion_systems.pose_fitting.prior import pose_error, turn_coordinate
 from fusion_systems.pose_fitting.symmetry import model_revolution_twist
@@ -88,9 +91,11 @@ class _Recorder:
             for name, system in self._filters}
 
     def _add(self, stream, X_est, X_true, covariance):
-        errors, covariances = self.samples.setdefault(stream, ([], []))
+        errors, covariances, times = self.samples.setdefault(stream,
+                                                             ([], [], []))
         errors.append(pose_error(X_est, X_true))
         covariances.append(np.asarray(covariance, float))
+        times.append(self._time)
 
     def _changed(self, key, value) -> bool:
         if self._last.get(key) is value:
@@ -99,6 +104,7 @@ class _Recorder:
         return True
 
     def __call__(self, root_context):
+        self._time = root_context.get_time()
         h = self._handles
         X_WB = h.plant.EvalBodyPoseInWorld(self._plant_context, h.object_body)
         X_WO_true = X_WB @ h.X_BO
@@ -140,8 +146,8 @@ class _Recorder:
 
 def record(scenario, until: float | None = None):
     """A run of ``scenario`` up to ``until`` simulated seconds (default:
-    its duration): ({stream: ((K, 6) errors, (K, 6, 6) covariances)}, the
-    vision model's twist of revolution or None)."""
+    its duration): ({stream: ((K, 6) errors, (K, 6, 6) covariances, (K,)
+    times)}, the vision model's twist of revolution or None)."""
     diagram, handles = MakeFusionStation(scenario)
     simulator = MakeSimulator(diagram, scenario)
     context = simulator.get_mutable_context()
@@ -153,8 +159,8 @@ def record(scenario, until: float | None = None):
     model = handles.vision_model
     twist = model_revolution_twist(model_index(model.points_O,
                                                model.normals_O))
-    samples = {stream: (np.array(e), np.array(c))
-               for stream, (e, c) in recorder.samples.items()}
+    samples = {stream: tuple(map(np.array, columns))
+               for stream, columns in recorder.samples.items()}
     return samples, twist
 
 
@@ -178,10 +184,13 @@ def turn_consistency(errors: np.ndarray, covariances: np.ndarray,
 def summarise(samples: dict, twist) -> dict:
     """Each stream's consistency (see the module doc)."""
     out = {}
-    for stream, (errors, covariances) in samples.items():
+    for stream, (errors, covariances, times) in samples.items():
         scores = covariance_consistency(errors, covariances)
         if scores is None:
             continue
+        correlation = error_correlation_time(errors, times)
+        scores["correlation_s"] = (None if correlation is None
+                                   else round(correlation, 3))
         if twist is not None:
             finite = (np.isfinite(errors).all(axis=1)
                       & np.isfinite(covariances).all(axis=(1, 2)))
@@ -191,11 +200,16 @@ def summarise(samples: dict, twist) -> dict:
     return out
 
 
+def _cell_s(seconds) -> str:
+    return "longer than the run" if seconds is None else f"{seconds:g} s"
+
+
 def _table(summary: dict) -> str:
     lines = ["| stream | samples | median NEES (consistent 5.35) | within 99 % "
              "| rotation: median NEES, within | translation: median NEES, "
-             "within | turn about the axis: median error, sigma, within |",
-             "|---|---|---|---|---|---|---|"]
+             "within | turn about the axis: median error, sigma, within "
+             "| translation error's correlation time |",
+             "|---|---|---|---|---|---|---|---|"]
     for stream, s in summary.items():
         turn = s.get("turn_about_axis")
         lines.append(
@@ -206,7 +220,8 @@ def _table(summary: dict) -> str:
             f"{s['translation']['within_99_percent']:.0%} | "
             + ("" if turn is None else
                f"{turn['median_abs_error_deg']}°, {turn['median_sigma_deg']}°, "
-               f"{turn['within_99_percent']:.0%}") + " |")
+               f"{turn['within_99_percent']:.0%}")
+            + f" | {_cell_s(s['correlation_s'])} |")
     return "\n".join(lines)
 
 

@@ -13,11 +13,14 @@ returns a float for a single pose or a (T,) array for a stack:
   batched nearest-neighbour query for all samples.
 
 :func:`covariance_consistency` asks whether an estimator's covariances
-cover its errors (the normalised estimation error squared, NEES).
+cover its errors (the normalised estimation error squared, NEES), and
+:func:`error_correlation_time` how long its errors last.
 
 :func:`poses_from_rows` turns logged ``[x, y, z, qw, qx, qy, qz]`` rows into
 such a stack.
 """
+
+import math
 
 import numpy as np
 from pydrake.math import RigidTransform
@@ -223,3 +226,39 @@ def covariance_consistency(errors, covariances) -> dict:
     out["rotation"] = part(slice(0, 3), 3)
     out["translation"] = part(slice(3, 6), 3)
     return out
+
+
+def error_correlation_time(errors, times) -> float | None:
+    """How long a stream's translation errors remember themselves (s): the
+    first lag at which their autocorrelation (the errors less their mean,
+    averaged over the pairs of samples that far apart, in bins of the
+    median sample spacing, over their variance) falls below 1/e. None when
+    it never does within the samples (or there are fewer than three).
+
+    Args:
+        errors: (K, 6) pose errors [w; v] (only v is used).
+        times: (K,) their times (s), increasing.
+    """
+    v = np.asarray(errors, float)[:, 3:]
+    t = np.asarray(times, float)
+    if v.ndim != 2 or len(v) != len(t):
+        raise ValueError(f"errors (K, 6) and times (K,) must match, got "
+                         f"{np.shape(errors)} and {np.shape(times)}")
+    finite = np.isfinite(v).all(axis=1) & np.isfinite(t)
+    v, t = v[finite], t[finite]
+    if len(t) < 3 or np.any(np.diff(t) <= 0):
+        return None
+    v = v - v.mean(axis=0)
+    variance = float(np.mean(np.sum(v * v, axis=1)))
+    if variance == 0:
+        return None
+    step = float(np.median(np.diff(t)))
+    i, j = np.triu_indices(len(t), k=1)
+    lag_bins = np.rint((t[j] - t[i]) / step).astype(int)
+    products = np.sum(v[i] * v[j], axis=1)
+    sums = np.bincount(lag_bins, weights=products)
+    counts = np.bincount(lag_bins)
+    for k in range(1, len(sums)):
+        if counts[k] and sums[k] / counts[k] / variance < math.exp(-1.0):
+            return k * step
+    return None

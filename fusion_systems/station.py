@@ -708,7 +708,8 @@ def _AddFilter(builder, hardware, scenario, localiser, compensator,
                      if scenario.rectifier.support_plane else None),
         use_contacts=use_contacts,
         model_sigmas_O=(model.sigmas_O if scenario.rectifier.model_errors
-                        else None)))
+                        else None),
+        vision_period=1.0 / scenario.rates.camera_hz))
     for source, sink in (("X_WO", "vision_X_WO"),
                          ("covariance", "vision_covariance"),
                          ("valid", "vision_valid"), ("stamp", "vision_stamp"),

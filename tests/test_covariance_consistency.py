@@ -87,6 +87,9 @@ def test_the_benchmark_scores_each_stream_of_a_tracking_station():
     assert turn["median_sigma_deg"] > 0
     for scores in summary.values():
         assert 0.0 <= scores["within_99_percent"] <= 1.0
+        # How long the errors last: a lag of the samples, or longer than
+        # the half second.
+        assert scores["correlation_s"] is None or scores["correlation_s"] > 0
 
 
 @pytest.mark.parametrize("argv, named", [

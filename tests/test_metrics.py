@@ -151,3 +151,25 @@ def test_trial_scores_add_s_on_a_stride_and_at_placing(can):
     assert errors["add_s_mm"][placing] == pytest.approx(add_s(
         points_O, poses_from_rows(est[placing:placing + 1])[0],
         poses_from_rows(true[placing:placing + 1])[0], surface), abs=1e-12)
+
+
+def test_correlation_time_of_a_random_walk_and_of_white_noise():
+    """White errors forget themselves at the first lag; a first-order
+    Gauss-Markov error with time constant 1 s, sampled at 10 Hz, after
+    about 1 s (its autocorrelation is exp(-lag / 1 s))."""
+    from fusion_systems.metrics import error_correlation_time
+
+    rng = np.random.default_rng(0)
+    times = np.arange(2000) * 0.1
+    white = rng.standard_normal((2000, 6))
+    assert error_correlation_time(white, times) == pytest.approx(0.1)
+    a = np.exp(-0.1 / 1.0)
+    markov = np.zeros((2000, 6))
+    for k in range(1, 2000):
+        markov[k] = a * markov[k - 1] + np.sqrt(1 - a * a) * white[k]
+    assert error_correlation_time(markov, times) == pytest.approx(1.0, abs=0.25)
+    # A constant error never forgets itself; three samples are too few.
+    assert error_correlation_time(np.ones((10, 6)), times[:10]) is None
+    assert error_correlation_time(white[:2], times[:2]) is None
+    with pytest.raises(ValueError, match="must match"):
+        error_correlation_time(white, times[:5])

@@ -20,7 +20,8 @@ R = np.diag([np.radians(0.2) ** 2] * 3 + [0.0002 ** 2] * 3)
 PERIOD = 0.01
 
 
-def _filter(model=None, **config):
+def _filter(model=None, calibration_sigma=(np.radians(0.5), 0.005),
+            vision_period=None, **config):
     """The filter on ``model`` (points, normals in O; default: a blob)."""
     if model is None:
         points = np.random.default_rng(0).standard_normal((200, 3)) * 0.03
@@ -28,8 +29,8 @@ def _filter(model=None, **config):
     system = PoseTrackingFilter(
         config=TrackingConfig(enabled=True, **config), model_points_O=model[0],
         model_normals_O=model[1],
-        kinematics=None, X_WC=X_WC, calibration_sigma=(np.radians(0.5), 0.005),
-        period=PERIOD)
+        kinematics=None, X_WC=X_WC, calibration_sigma=calibration_sigma,
+        period=PERIOD, vision_period=vision_period)
     simulator = Simulator(system)
     context = simulator.get_mutable_context()
     n, nx = len(hand.FINGER_NAMES), 2 * len(hand.ALL_JOINTS)
@@ -206,3 +207,31 @@ def test_a_held_objects_belief_keeps_the_palms_error_with_the_palm_state():
     gained = (with_state.belief.pose_covariance
               - without.belief.pose_covariance)[3:, 3:]
     assert np.linalg.eigvalsh(gained).min() > 0.002 ** 2
+
+
+@pytest.mark.parametrize("correlation_s", [0.0, 1.0])
+def test_frames_that_share_their_error_are_not_averaged_away(correlation_s):
+    """Ten frames of the same pose at the camera's 10 Hz: as independent
+    frames they shrink the belief's translation deviation to the floor's
+    2 mm over sqrt(10); with ``vision_correlation_s`` 1 s (all ten share
+    their error) it stays at one frame's 2 mm. The calibration and the
+    random walk are made negligible so that only the frames count."""
+    system, simulator = _filter(
+        calibration_sigma=(1e-9, 1e-9), vision_period=0.1,
+        vision_correlation_s=correlation_s, motion_sigma_m=1e-9,
+        motion_sigma_rad=1e-9)
+    stamp = 0.0
+    for _ in range(10):
+        memory = _frame(system, simulator, X_WO, True, stamp)
+        stamp += 0.1
+    assert memory.status.startswith("vision fused"), memory.status
+    sigma_m = np.sqrt(np.diag(memory.belief.pose_covariance)[3:])
+    expected = 0.002 if correlation_s else 0.002 / np.sqrt(10.0)
+    np.testing.assert_allclose(sigma_m, expected, rtol=0.05)
+
+
+def test_a_correlation_time_needs_the_camera_period():
+    with pytest.raises(ValueError, match="vision_period must be positive"):
+        _filter(vision_correlation_s=1.0)
+    with pytest.raises(ValueError, match="vision_correlation_s must be >= 0"):
+        TrackingConfig(vision_correlation_s=-0.5)

@@ -144,7 +144,7 @@ class PoseTrackingFilter(LeafSystem):
                  calibration_sigma: tuple[float, float], period: float,
                  rectifier_options: RectifierOptions | None = None,
                  support_z_W: float | None = None, use_contacts: bool = True,
-                 model_sigmas_O=None):
+                 model_sigmas_O=None, vision_period: float | None = None):
         super().__init__()
         self._use_contacts = bool(use_contacts)
         if not period > 0:
@@ -173,6 +173,15 @@ class PoseTrackingFilter(LeafSystem):
                              + [config.palm_sigma_m ** 2] * 3)
         self._vision_floor = np.diag([config.vision_floor_sigma_rad ** 2] * 3
                                      + [config.vision_floor_sigma_m ** 2] * 3)
+        # Frames that share their error count as one measurement together.
+        if config.vision_correlation_s > 0 and not (
+                vision_period is not None and vision_period > 0):
+            raise ValueError("vision_period must be positive with "
+                             "tracking.vision_correlation_s, got "
+                             f"{vision_period!r}")
+        self._vision_inflation = (1.0 if config.vision_correlation_s == 0
+                                  else max(1.0, config.vision_correlation_s
+                                           / vision_period))
         self._tips = [info.tip_body for info in hand.fingertip_infos()]
         n = self._n = len(self._tips)
         nx = 2 * len(hand.ALL_JOINTS)
@@ -312,7 +321,7 @@ class PoseTrackingFilter(LeafSystem):
         R = np.asarray(self._vision_covariance.Eval(context), float)
         if not np.all(np.isfinite(R)):
             return belief, "vision: no covariance", recognitions
-        R = R + self._vision_floor
+        R = self._vision_inflation * (R + self._vision_floor)
         X_OC = Z_WO.inverse() @ self._X_WC
         Z = Z_WO
         if belief.frame == "P":

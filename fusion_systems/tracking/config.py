@@ -66,6 +66,17 @@ class TrackingConfig:
     vision_floor_sigma_m: float = 0.002
     vision_floor_sigma_rad: float = math.radians(1.0)
 
+    # How long a vision pose's error lasts (s): the tracker starts each
+    # frame from the last estimate and the one-view model's shape error stays
+    # while the view does, so the frames within this time share most of
+    # their error, which the filter would otherwise average away as if each
+    # were new. The filter counts each frame as 1/N of a measurement (its
+    # covariance times N, the frames in this time at the camera's rate: the
+    # covariance inflation for time-correlated measurement error). 0: each
+    # frame's error independent. benchmarks/consistency.py measures it
+    # (``correlation_s``, README "Tracking through manipulation").
+    vision_correlation_s: float = 0.0
+
     # Contact fits (rectify_pose from the filter's estimate) are fused at
     # this rate while two or more fingers touch (Hz).
     contact_hz: float = 20.0
@@ -133,6 +144,11 @@ class TrackingConfig:
             if not (np.isfinite(value) and value > 0):
                 raise ValueError(f"tracking.{name} must be positive, got "
                                  f"{value!r}")
+        if not (np.isfinite(self.vision_correlation_s)
+                and self.vision_correlation_s >= 0):
+            raise ValueError("tracking.vision_correlation_s must be >= 0 "
+                             f"(0: independent frames), got "
+                             f"{self.vision_correlation_s!r}")
         if self.re_anchor_recognitions < 0:
             raise ValueError("tracking.re_anchor_recognitions must be >= 0 "
                              f"(0: never), got {self.re_anchor_recognitions!r}")
