@@ -55,12 +55,19 @@ IDEAL_PUSH := disturbance: {enabled: true, start_after: 0.5, duration: 0.15, for
 SHOVE := disturbance: {force_W: [0.0, 15.0, 0.0]}
 FILTER_DRIVES := tracking: {drives_controller: true}
 LATEST := controller: {place_from_latest: true}
+# The camera frames' error correlation time, as results/consistency_regrip.json
+# measured it for the tracker's frames (README, "The arm calibrated against
+# the camera").
+CORRELATED := tracking: {vision_correlation_s: 1.9}
 results: setup
 	$(RUN) --out $(RESULTS)/default
 	$(RUN) --scenario_name Ideal --out $(RESULTS)/ideal
 	$(RUN) --scenario_name ArmCalibrated --out $(RESULTS)/arm_calibrated
 	$(RUN) --scenario_name Push --scenario_text '{arm_calibration: {enabled: true}}' --out $(RESULTS)/push_arm_calibrated
 	$(RUN) --scenario_name Slip --scenario_text '{arm_calibration: {enabled: true}}' --out $(RESULTS)/slip_arm_calibrated
+	for run in "Push push" "Slip slip"; do set -- $$run; \
+	  $(RUN) --scenario_name $$1 --scenario_text '{$(CORRELATED)}' --out $(RESULTS)/$$2_vision_correlation; \
+	  $(RUN) --scenario_name $$1 --scenario_text '{arm_calibration: {enabled: true}, $(CORRELATED)}' --out $(RESULTS)/$$2_arm_calibrated_vision_correlation; done
 	$(RUN) --scenario_name Push --out $(RESULTS)/push
 	$(RUN) --scenario_name Slip --out $(RESULTS)/slip
 	$(RUN) --scenario_name Regrip --out $(RESULTS)/regrip

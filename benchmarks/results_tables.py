@@ -284,7 +284,10 @@ def tracking_table(results: Path) -> None:
     filter with contact-only fits beside it."""
     rows = []
     for name in ("push", "slip", "regrip", "ideal_push", "push_arm_calibrated",
-                 "slip_arm_calibrated"):
+                 "slip_arm_calibrated", "push_vision_correlation",
+                 "slip_vision_correlation",
+                 "push_arm_calibrated_vision_correlation",
+                 "slip_arm_calibrated_vision_correlation"):
         summary = _load_summary(results, name)
         if summary is None:
             continue
