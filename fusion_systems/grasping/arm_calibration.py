@@ -25,12 +25,12 @@ from __future__ import annotations
 import dataclasses
 
 import numpy as np
-from pydrake.common.eigen_geometry import AngleAxis
-from pydrake.math import RigidTransform, RotationMatrix
+from pydrake.math import RigidTransform
 from scipy.optimize import least_squares
 
 from fusion_systems import hand
 from fusion_systems.objects import CHECKERBOARD, Checkerboard
+from fusion_systems.pose_fitting.prior import error_transform
 from fusion_systems.vision.calibration import CORNER_SIGMA_PX
 
 # An arm calibration whose corners are off by more than this RMS (px) after
@@ -82,15 +82,6 @@ class ArmCalibrationResult:
     reprojection_rms_px: float
     initial_reprojection_rms_px: float
     views: int
-
-
-def _exp(xi: np.ndarray) -> RigidTransform:
-    """The pose [w; v] (rotation vector, rad; translation, m)."""
-    w = np.asarray(xi[:3], float)
-    angle = float(np.linalg.norm(w))
-    R = (RotationMatrix() if angle < 1e-15 else
-         RotationMatrix(AngleAxis(angle, w / angle)))
-    return RigidTransform(R, np.asarray(xi[3:], float))
 
 
 def calibrate_joint_zeros(views, kinematics, *, X_WC: RigidTransform,
@@ -146,7 +137,7 @@ def calibrate_joint_zeros(views, kinematics, *, X_WC: RigidTransform,
         np.full(3, mount_position_sigma)])
 
     def corners(x):
-        X_PBoard = (X_PBoard_nominal @ _exp(x[arm:])).GetAsMatrix4()
+        X_PBoard = (X_PBoard_nominal @ error_transform(x[arm:])).GetAsMatrix4()
         p_h = np.vstack([p_Board.T, np.ones(len(p_Board))])
         uv = []
         for view in views:
@@ -183,7 +174,7 @@ def calibrate_joint_zeros(views, kinematics, *, X_WC: RigidTransform,
     return ArmCalibrationResult(
         joint_offsets={j: float(d) for j, d in zip(hand.ARM_JOINTS, fit.x[:arm])},
         joint_offset_sigmas={j: float(s) for j, s in zip(hand.ARM_JOINTS, sigmas)},
-        X_PBoard=X_PBoard_nominal @ _exp(fit.x[arm:]),
+        X_PBoard=X_PBoard_nominal @ error_transform(fit.x[arm:]),
         reprojection_rms_px=rms, initial_reprojection_rms_px=rms0,
         views=len(views))
 

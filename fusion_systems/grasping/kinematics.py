@@ -140,14 +140,13 @@ class HandArmKinematics:
                 hand-arm, or an offset that is not finite.
         """
         for name, angle in offsets.items():
-            if not (self.plant.HasJointNamed(name, self.model)
-                    and self.plant.GetJointByName(name, self.model).type_name()
-                    == "revolute"):
+            joint = (self.plant.GetJointByName(name, self.model)
+                     if self.plant.HasJointNamed(name, self.model) else None)
+            if joint is None or joint.type_name() != "revolute":
                 raise ValueError(f"offsets: {name!r} is not a revolute joint "
                                  "of the hand-arm")
             if not np.isfinite(angle):
                 raise ValueError(f"offsets[{name!r}] must be finite, got {angle!r}")
-            joint = self.plant.GetJointByName(name, self.model)
             for context in (self.context, self._ik_context):
                 _move_joint_frame(self.plant, context, joint, np.zeros(3),
                                   float(angle))

@@ -19,7 +19,6 @@ import dataclasses
 import math
 
 import numpy as np
-from pydrake.common.eigen_geometry import AngleAxis
 from pydrake.math import RigidTransform, RollPitchYaw, RotationMatrix
 from pydrake.systems.sensors import CameraConfig
 
@@ -33,6 +32,7 @@ from fusion_systems.grasping.arm_calibration import (ArmCalibrationError,
                                                      calibrate_joint_zeros)
 from fusion_systems.grasping.kinematics import HandArmKinematics, palm_axes_for
 from fusion_systems.metrics import transform_error
+from fusion_systems.pose_fitting.prior import error_transform
 from fusion_systems.vision.calibration import CalibrationError, find_checkerboard
 from fusion_systems.vision.camera import CameraIntrinsics
 from fusion_systems.vision.scene import render_scene
@@ -100,9 +100,8 @@ def _configurations(q_reference: np.ndarray, spread, count: int,
 
 def _mount_error(config: ArmCalibrationConfig, rng) -> RigidTransform:
     w = rng.standard_normal(3) * config.mount_angle_error_std
-    angle = float(np.linalg.norm(w))
-    R = RotationMatrix() if angle == 0 else RotationMatrix(AngleAxis(angle, w / angle))
-    return RigidTransform(R, rng.standard_normal(3) * config.mount_position_error_std)
+    v = rng.standard_normal(3) * config.mount_position_error_std
+    return error_transform(np.concatenate([w, v]))
 
 
 def _palm_errors(model: HandArmKinematics, real: HandArmKinematics,
