@@ -459,6 +459,44 @@ def arm_calibration_table(results: Path, name: str = "sweep_arm_calibrated"
                   "palm before (deg)", "palm after (deg)"], rows)
 
 
+# README, "Starting on agreeing recognitions": the runs with
+# tracking.initiation_recognitions 3 and tracking.slip.full_window, each
+# alone and together, beside the run without either.
+INITIATION_RUNS = ("push", "slip", "regrip", "push_seed1", "push_seed2",
+                   "slip_seed1", "push_arm_calibrated", "slip_arm_calibrated")
+INITIATION_VARIANTS = (("", "neither"), ("_initiation", "initiation"),
+                       ("_full_window", "full window"),
+                       ("_initiation_full_window", "both"))
+
+
+def initiation_table(results: Path) -> None:
+    """Each tracking run's fused and vision-only filter (median / maximum
+    translation and median rotation over the hold in W) without and with
+    the belief started on agreeing recognitions and slip judged on
+    established contacts; "–" where that run was not made."""
+
+    def estimate(summary, key):
+        if summary is None:
+            return "–"
+        T = summary["tracking"][key]
+        return (f"{_cell(T['median_translation_mm'])} / "
+                f"{_cell(T['max_translation_mm'], 1)} mm, "
+                f"{_cell(T['median_rotation_deg'], 1)}°")
+
+    rows = []
+    for name in INITIATION_RUNS:
+        summaries = [_load_summary(results, name + suffix)
+                     for suffix, _ in INITIATION_VARIANTS]
+        if summaries[0] is None:
+            continue
+        rows.append(f"| {name} | " + " | ".join(
+            estimate(s, key) for key in ("fused", "vision_only")
+            for s in summaries) + " |")
+    _print_table(["run"] + [f"{who}, {label}" for who in ("fused",
+                                                          "vision only")
+                            for _, label in INITIATION_VARIANTS], rows)
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("results", type=Path)
@@ -468,6 +506,7 @@ def main(argv=None) -> int:
     trial_table(args.results)
     tracking_table(args.results)
     seeds_table(args.results)
+    initiation_table(args.results)
     placement_table(args.results)
     vision_table(args.results)
     reality_gap_table(args.results)

@@ -10,7 +10,9 @@ from fusion_systems import hand
 from fusion_systems.grasping.phases import Phase
 from fusion_systems.pose_fitting import pose_error
 from fusion_systems.systems.pose_filter import PoseTrackingFilter
+from fusion_systems.grasping.kinematics import HandArmKinematics
 from fusion_systems.tracking import TrackingConfig
+from fusion_systems.tracking.slip import SlipConfig
 
 X_WC = RigidTransform(RollPitchYaw(np.pi, 0.0, 0.0), [0.5, 0.0, 0.8])
 X_WO = RigidTransform([0.5, 0.0, 0.06])
@@ -21,7 +23,7 @@ PERIOD = 0.01
 
 
 def _filter(model=None, calibration_sigma=(np.radians(0.5), 0.005),
-            vision_period=None, **config):
+            vision_period=None, kinematics=None, **config):
     """The filter on ``model`` (points, normals in O; default: a blob)."""
     if model is None:
         points = np.random.default_rng(0).standard_normal((200, 3)) * 0.03
@@ -29,7 +31,7 @@ def _filter(model=None, calibration_sigma=(np.radians(0.5), 0.005),
     system = PoseTrackingFilter(
         config=TrackingConfig(enabled=True, **config), model_points_O=model[0],
         model_normals_O=model[1],
-        kinematics=None, X_WC=X_WC, calibration_sigma=calibration_sigma,
+        kinematics=kinematics, X_WC=X_WC, calibration_sigma=calibration_sigma,
         period=PERIOD, vision_period=vision_period)
     simulator = Simulator(system)
     context = simulator.get_mutable_context()
@@ -97,6 +99,49 @@ def test_agreeing_recognitions_re_anchor_a_wrong_belief(recognised, needed):
 def test_a_negative_count_is_refused():
     with pytest.raises(ValueError, match="re_anchor_recognitions must be"):
         TrackingConfig(re_anchor_recognitions=-1)
+    with pytest.raises(ValueError, match="initiation_recognitions must be"):
+        TrackingConfig(initiation_recognitions=0)
+
+
+@pytest.mark.parametrize("needed", [1, 3])
+def test_a_wrong_first_recognition_starts_no_belief_with_initiation(needed):
+    """The first recognition is 20 deg off in the turn (the can's print
+    matched wrongly), the next five see the object as it is, a degree or
+    two apart. Started by the first alone, the belief is sure of the wrong
+    turn and the gate keeps every right one out; with three that must
+    agree, the wrong one starts nothing and the belief starts from the
+    right ones."""
+    system, simulator = _filter(initiation_recognitions=needed)
+
+    def turned(deg):
+        return X_WO @ RigidTransform(RollPitchYaw(0.0, 0.0, np.radians(deg)),
+                                     [0.0, 0.0, 0.0])
+
+    memory = _frame(system, simulator, turned(20.0), True, 0.0)
+    assert (memory.belief.X_FO is None) == (needed > 1), memory.status
+    statuses = []
+    for k, deg in enumerate([1.0, -1.0, 0.5, -0.5, 1.0]):
+        memory = _frame(system, simulator, turned(deg), True, 0.1 * (k + 1))
+        statuses.append(memory.status)
+    error = np.degrees(np.linalg.norm(pose_error(memory.X_WO, X_WO)[:3]))
+    if needed == 1:
+        assert all("rejected" in s for s in statuses), statuses
+        assert error > 15.0
+    else:
+        assert statuses[:2] == ["vision held: 1 of 3 recognitions agree",
+                                "vision held: 2 of 3 recognitions agree"]
+        assert "the estimate starts" in statuses[2]
+        assert all(s.startswith("vision fused") for s in statuses[3:])
+        assert error < 1.5, statuses
+
+
+def test_tracks_start_no_belief_under_initiation():
+    """Only recognitions count towards starting the belief."""
+    system, simulator = _filter(initiation_recognitions=2)
+    for k in range(3):
+        memory = _frame(system, simulator, X_WO, False, 0.1 * k)
+    assert memory.belief.X_FO is None
+    assert "before any recognition" in memory.status
 
 
 @pytest.mark.parametrize("measure_rotation", [True, False])
@@ -235,3 +280,47 @@ def test_a_correlation_time_needs_the_camera_period():
         _filter(vision_correlation_s=1.0)
     with pytest.raises(ValueError, match="vision_correlation_s must be >= 0"):
         TrackingConfig(vision_correlation_s=-0.5)
+
+
+@pytest.mark.parametrize("full_window", [False, True])
+def test_a_squeeze_s_onset_is_slip_only_without_a_full_window(full_window):
+    """Four fingers hold the object still, pressing 5 N into their tips; for
+    the first three samples of the hold the forces lean to 0.9 of the
+    friction cone (the pads forming their patches), and each contact's
+    localisation jitters by 0.3 mm from sample to sample: 3 cm/s between
+    two samples a period apart, a few mm/s over the 0.1 s window. Judged
+    only on contacts held through a full window, that is no slip; judged
+    from their first sample, the onset reads as slip."""
+    kinematics = HandArmKinematics()
+    system, simulator = _filter(kinematics=kinematics, slip=SlipConfig(
+        full_window=full_window))
+    context = simulator.get_mutable_context()
+    n, q = len(hand.FINGER_NAMES), np.zeros(len(hand.ALL_JOINTS))
+    R_PW = kinematics.palm_pose(q).rotation().inverse()
+    n_P = np.array([[0.0, 0.0, 1.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0],
+                    [0.0, -1.0, 0.0]])
+    f_S, leaning = np.zeros((n, 6)), np.zeros((n, 6))
+    for k, info in enumerate(hand.fingertip_infos()):
+        R_SP = (R_PW @ kinematics.frame_pose(q, info.tip_body).rotation()
+                ).inverse()
+        f_S[k, 3:] = R_SP.multiply(-5.0 * n_P[k])
+        leaning[k, 3:] = f_S[k, 3:] + R_SP.multiply(
+            4.5 * np.roll(n_P[k], 1))
+    system.GetInputPort("phase").FixValue(context, Phase.SQUEEZE)
+    system.GetInputPort("valid").FixValue(context, np.ones(n))
+    system.GetInputPort("n_PC").FixValue(context, n_P.ravel())
+    jitter = np.array([0.0003, 0.0, 0.0])
+    statuses = []
+    for k in range(30):
+        p_PC = 0.0095 * n_P + (k % 2) * jitter
+        system.GetInputPort("p_PC").FixValue(context, p_PC.ravel())
+        system.GetInputPort("wrenches").FixValue(
+            context, (leaning if k < 3 else f_S).ravel())
+        simulator.AdvanceTo(context.get_time() + PERIOD)
+        statuses.append(system.memory(context).status)
+    if full_window:
+        assert not any("slip" in s for s in statuses), statuses
+        assert system.memory(context).slips == 0
+    else:
+        assert "cone's edge" in statuses[0], statuses
+        assert "sliding" in statuses[1], statuses

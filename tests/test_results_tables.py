@@ -70,6 +70,22 @@ def test_seeds_table_puts_each_run_s_variants_on_one_row(tmp_path, capsys):
         "5.60 / 10.0 mm, 4.0° | 4.2 mm, miss / 4.2 mm, success |"]
 
 
+def test_initiation_table_puts_a_run_s_four_variants_on_one_row(
+        tmp_path, capsys):
+    tables = load_module(PROJECT_ROOT / "benchmarks" / "results_tables.py",
+                         "results_tables")
+    for name, fused in (("slip_arm_calibrated", 4.4),
+                        ("slip_arm_calibrated_initiation", 2.2),
+                        ("slip_arm_calibrated_initiation_full_window", 1.9)):
+        _write_run(tmp_path, name, _summary(fused))
+    tables.initiation_table(tmp_path)
+    assert _printed_rows(capsys, "| slip") == [
+        "| slip_arm_calibrated | 4.40 / 10.0 mm, 4.0° | 2.20 / 10.0 mm, 4.0° "
+        "| – | 1.90 / 10.0 mm, 4.0° | " + " | ".join(
+            ["12.00 / 10.0 mm, 4.0°"] * 2 + ["–", "12.00 / 10.0 mm, 4.0°"])
+        + " |"]
+
+
 def test_placement_table_puts_each_run_s_four_placements_on_one_row(
         tmp_path, capsys):
     tables = load_module(PROJECT_ROOT / "benchmarks" / "results_tables.py",

@@ -65,6 +65,10 @@ class FilterMemory:
     rejected_recognitions: int = 0
     recognition_rejected: tuple | None = None
     re_anchors: int = 0
+    # Before the belief starts (``initiation_recognitions``): the last
+    # recognitions, each (its pose in the belief's frame, its covariance,
+    # X_OC, that frame), oldest first.
+    candidates: tuple = ()
     vision_updates: int = 0
     contact_updates: int = 0
     slips: int = 0
@@ -206,6 +210,9 @@ class PoseTrackingFilter(LeafSystem):
         self._state = self.DeclareAbstractState(AbstractValue.Make(
             FilterMemory(belief=self._filter.initial("W"))))
         self._period = float(period)
+        # Tactile samples over which a contact's speed is judged.
+        self._slip_window = max(1, int(round(config.slip.tip_window_s
+                                             / self._period)))
         self.DeclarePeriodicUnrestrictedUpdateEvent(period, 0.0, self._update)
         ticket = {self.abstract_state_ticket(self._state)}
 
@@ -256,9 +263,8 @@ class PoseTrackingFilter(LeafSystem):
         mask = self._valid.Eval(context) > 0.5
         p_SC, evidence, kinds = self._slip(
             context, held and self._use_contacts, mask, m)
-        window = max(1, int(round(self._config.slip.tip_window_s
-                                  / self._period)))
-        history = () if p_SC is None else (m.p_SC + (p_SC,))[-window:]
+        history = (() if p_SC is None
+                   else (m.p_SC + (p_SC,))[-self._slip_window:])
         slip_until, tactile_until = m.slip_until, m.tactile_until
         if evidence:
             slip_until = tactile_until = t + self._config.slip.hold_s
@@ -273,11 +279,12 @@ class PoseTrackingFilter(LeafSystem):
         vision_stamp = m.vision_stamp
         recognitions = (m.rejected_recognitions, m.recognition_rejected)
         re_anchors = m.re_anchors
+        candidates = m.candidates
         if stamp > m.vision_stamp:
             vision_stamp = stamp
             if self._vision_valid.Eval(context)[0] > 0.5:
-                belief, note, recognitions = self._fuse_vision(
-                    context, belief, X_WP, slipping, recognitions)
+                belief, note, recognitions, candidates = self._fuse_vision(
+                    context, belief, X_WP, slipping, recognitions, candidates)
                 counts["vision_updates"] += note.startswith("vision fused")
                 re_anchors += "recognitions agree" in note
                 notes.append(note)
@@ -307,20 +314,23 @@ class PoseTrackingFilter(LeafSystem):
             X_PO_rejected=rejected[1],
             rejected_recognitions=recognitions[0],
             recognition_rejected=recognitions[1], re_anchors=re_anchors,
+            candidates=candidates,
             slips=m.slips + (slipping and not m.slipping),
             evidence_counts=tuple(int(a + b) for a, b in zip(
                 m.evidence_counts, kinds)), **counts))
 
     def _fuse_vision(self, context, belief: FilterState, X_WP, slipping,
-                     recognitions):
-        """Fuses the tracked pose; a rejected recognition counts towards
-        ``re_anchor_recognitions`` rejected ones in a row that agree, on
-        which the belief is widened and the last taken in. Returns (belief,
-        note, (rejected recognitions in a row, the last of them))."""
+                     recognitions, candidates):
+        """Fuses the tracked pose; before the belief starts, a recognition
+        waits for ``initiation_recognitions`` that agree; a rejected
+        recognition counts towards ``re_anchor_recognitions`` rejected ones
+        in a row that agree, on which the belief is widened and the last
+        taken in. Returns (belief, note, (rejected recognitions in a row,
+        the last of them), the recognitions waiting to start the belief)."""
         Z_WO = self._vision_X_WO.Eval(context)
         R = np.asarray(self._vision_covariance.Eval(context), float)
         if not np.all(np.isfinite(R)):
-            return belief, "vision: no covariance", recognitions
+            return belief, "vision: no covariance", recognitions, candidates
         R = self._vision_inflation * (R + self._vision_floor)
         X_OC = Z_WO.inverse() @ self._X_WC
         Z = Z_WO
@@ -334,27 +344,60 @@ class PoseTrackingFilter(LeafSystem):
             R = _translation_only(R)
         if not recognised and self._revolution is not None:
             R = blind_covariance(R, self._revolution, _FREE)
+        if belief.X_FO is None and self._config.initiation_recognitions > 1:
+            belief, note, candidates = self._initiate(
+                belief, (Z, R, X_OC, belief.frame), recognised, candidates)
+            return belief, note, recognitions, candidates
         update = self._filter.update(belief, Z, R, X_OC=X_OC, force=slipping,
                                      through_palm=belief.frame == "P")
         if update.accepted:
             return (update.state, f"vision fused (NIS {update.nis:.1f})",
-                    (0, None) if recognised else recognitions)
+                    (0, None) if recognised else recognitions, ())
         note = f"vision rejected (NIS {update.nis:.0f})"
         needed = self._config.re_anchor_recognitions
         if not recognised or needed == 0:
-            return belief, note, recognitions
+            return belief, note, recognitions, ()
         count, last = recognitions
         agrees = last is not None and last[2] == belief.frame and _agree(
             last[0], last[1], Z, R, self._config.vision_gate)
         count = count + 1 if agrees else 1
         if count < needed:
             return (belief, f"{note}, {count} recognitions in a row",
-                    (count, (Z, R, belief.frame)))
+                    (count, (Z, R, belief.frame)), ())
         widened = self._filter.widened(belief, update.innovation)
         update = self._filter.update(widened, Z, R, X_OC=X_OC, force=True,
                                      through_palm=belief.frame == "P")
         return (update.state, f"vision fused (NIS {update.nis:.1f}): {count} "
-                "recognitions agree the estimate is wrong", (0, None))
+                "recognitions agree the estimate is wrong", (0, None), ())
+
+    def _initiate(self, belief: FilterState, candidate, recognised: bool,
+                  candidates):
+        """Starts the belief once ``initiation_recognitions`` of the last
+        recognitions (``candidate`` the newest, in the belief's frame) agree
+        pairwise, fusing them oldest first; until then keeps them. Returns
+        (belief, note, the recognitions kept)."""
+        needed = self._config.initiation_recognitions
+        if not recognised:
+            return (belief, "vision held: a track before any recognition "
+                    "started the estimate", candidates)
+        candidates = tuple(c for c in candidates if c[3] == belief.frame)
+        candidates = (candidates + (candidate,))[-2 * needed:]
+        gate = self._config.vision_gate
+        group = [candidate]
+        for c in reversed(candidates[:-1]):
+            if all(_agree(c[0], c[1], g[0], g[1], gate) for g in group):
+                group.append(c)
+                if len(group) == needed:
+                    break
+        if len(group) < needed:
+            return (belief, f"vision held: {len(group)} of {needed} "
+                    "recognitions agree", candidates)
+        palm = belief.frame == "P"
+        for Z, R, X_OC, _ in reversed(group):
+            belief = self._filter.update(belief, Z, R, X_OC=X_OC, force=True,
+                                         through_palm=palm).state
+        return (belief, f"vision fused: {needed} recognitions agree, the "
+                "estimate starts", ())
 
     def _fuse_support(self, belief: FilterState, X_WP) -> FilterState:
         """The object stands upright on the believed table top."""
@@ -468,7 +511,13 @@ class PoseTrackingFilter(LeafSystem):
         n_S = np.einsum("nij,nj->ni", R_SP, n_PC)
         f_S = self._wrenches.Eval(context).reshape(n, 6)[:, 3:]
         before = m.p_SC[0] if m.p_SC else None
-        evidence = slip_evidence(f_S, p_SC, n_S, mask, before,
+        judged = mask
+        if self._config.slip.full_window:
+            # Only contacts held through the whole window (the grip
+            # established, not a patch still forming) are judged.
+            judged = mask & (len(m.p_SC) >= self._slip_window) & np.all(
+                [np.isfinite(p[:, 0]) for p in m.p_SC], axis=0)
+        evidence = slip_evidence(f_S, p_SC, n_S, judged, before,
                                  self._period * len(m.p_SC), self._config.slip)
         return p_SC, evidence.reason, (int(evidence.at_cone_edge),
                                        int(evidence.sliding), 0)

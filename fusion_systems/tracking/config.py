@@ -105,6 +105,17 @@ class TrackingConfig:
     # wrong turn (README, "Tracking through manipulation").
     re_anchor_recognitions: int = 0
 
+    # Recognitions that must agree with each other (pairwise, within the
+    # vision gate) before the filter starts its belief from them: the M-of-N
+    # track confirmation of target tracking (Blackman and Popoli 1999,
+    # track initiation). A recognition's error is heavy-tailed (README, "Are
+    # the covariances honest?": the can's print matched at a wrong turn),
+    # and with 1 (the default: the first recognition starts the belief) one
+    # wrong first recognition makes a belief that the gate then defends
+    # against every right one. Only recognitions count, and only those
+    # among the last `2 * initiation_recognitions` seen.
+    initiation_recognitions: int = 1
+
     # Whether a track that started from the filter's own estimate (not from
     # a recognition) informs the filter's rotation. ICP on the one-view
     # model claims turns it cannot see (a can's about its axis) through the
@@ -149,6 +160,10 @@ class TrackingConfig:
             raise ValueError("tracking.vision_correlation_s must be >= 0 "
                              f"(0: independent frames), got "
                              f"{self.vision_correlation_s!r}")
+        if self.initiation_recognitions < 1:
+            raise ValueError("tracking.initiation_recognitions must be >= 1 "
+                             "(1: the first recognition starts the belief), "
+                             f"got {self.initiation_recognitions!r}")
         if self.re_anchor_recognitions < 0:
             raise ValueError("tracking.re_anchor_recognitions must be >= 0 "
                              f"(0: never), got {self.re_anchor_recognitions!r}")

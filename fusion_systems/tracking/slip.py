@@ -38,10 +38,23 @@ class SlipConfig:
     # A contact fit whose innovation has a larger normalised squared size
     # (chi-square, 6 dof: 99.9 % is 22.5) says the object moved in the hand.
     innovation_gate: float = 22.5
+    # Whether a contact is judged only once it has been held through a
+    # whole window (`tip_window_s` of samples in the hold): the grip
+    # established, as slip detection is run in a grasp controller's hold
+    # phase, after the contact's onset (Romano et al. 2011, IEEE T-RO
+    # 27(6)), and the speed then over the window, as its noise argument
+    # above asks. False (the default, at which README's tracking numbers
+    # were measured) judges every contact from its first sample, the speed
+    # from the oldest sample kept: at each squeeze the first samples compare
+    # samples one period apart, and the forces and localisations of pads
+    # still forming their patches read as slip.
+    full_window: bool = False
 
     def __post_init__(self):
         for field in dataclasses.fields(self):
             value = getattr(self, field.name)
+            if field.type is bool:
+                continue
             if not (np.isfinite(value) and value > 0):
                 raise ValueError(f"tracking.slip.{field.name} must be "
                                  f"positive, got {value!r}")
