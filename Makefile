@@ -59,6 +59,11 @@ LATEST := controller: {place_from_latest: true}
 # measured it for the tracker's frames (README, "The arm calibrated against
 # the camera").
 CORRELATED := tracking: {vision_correlation_s: 1.9}
+# The belief started on three agreeing recognitions, and slip judged only on
+# contacts held through a full window (README, "Starting on agreeing
+# recognitions").
+INITIATION := initiation_recognitions: 3
+FULL_WINDOW := slip: {full_window: true}
 results: setup
 	$(RUN) --out $(RESULTS)/default
 	$(RUN) --scenario_name Ideal --out $(RESULTS)/ideal
@@ -88,6 +93,16 @@ results: setup
 	  $(RUN) --scenario_name $$1 --scenario_text "{random_seed: $$2, tracking: {re_anchor_recognitions: 3}}" --out $(RESULTS)/$$3_re_anchor; done
 	for run in "Push 0 push" "Slip 0 slip" "Regrip 0 regrip" "Push 1 push_seed1" "Slip 1 slip_seed1"; do set -- $$run; \
 	  $(RUN) --scenario_name $$1 --scenario_text "{random_seed: $$2, tracking: {tracks_measure_rotation: false}}" --out $(RESULTS)/$$3_translation_tracks; done
+	for run in "Push push" "Slip slip" "Regrip regrip"; do set -- $$run; \
+	  $(RUN) --scenario_name $$1 --scenario_text '{tracking: {$(INITIATION)}}' --out $(RESULTS)/$$2_initiation; \
+	  $(RUN) --scenario_name $$1 --scenario_text '{tracking: {$(FULL_WINDOW)}}' --out $(RESULTS)/$$2_full_window; done
+	for run in "Push 0 push" "Slip 0 slip" "Regrip 0 regrip" "Push 1 push_seed1" "Push 2 push_seed2" "Slip 1 slip_seed1"; do set -- $$run; \
+	  $(RUN) --scenario_name $$1 --scenario_text "{random_seed: $$2, tracking: {$(INITIATION), $(FULL_WINDOW)}}" --out $(RESULTS)/$$3_initiation_full_window; done
+	for run in "Push push" "Slip slip"; do set -- $$run; \
+	  $(RUN) --scenario_name $$1 --scenario_text '{arm_calibration: {enabled: true}, tracking: {$(INITIATION)}}' --out $(RESULTS)/$$2_arm_calibrated_initiation; \
+	  $(RUN) --scenario_name $$1 --scenario_text '{arm_calibration: {enabled: true}, tracking: {$(INITIATION), $(FULL_WINDOW)}}' --out $(RESULTS)/$$2_arm_calibrated_initiation_full_window; done
+	DRAKE_ALLOW_NETWORK=meshcat $(PY) benchmarks/filter_trace.py --scenario_text '{arm_calibration: {enabled: true}}' --until 8.5 --json $(RESULTS)/filter_trace_push_arm_calibrated.json
+	DRAKE_ALLOW_NETWORK=meshcat $(PY) benchmarks/filter_trace.py --scenario_text '{arm_calibration: {enabled: true}, tracking: {$(INITIATION)}}' --until 8.5 --json $(RESULTS)/filter_trace_push_arm_calibrated_initiation.json
 	DRAKE_ALLOW_NETWORK=meshcat $(PY) benchmarks/filter_trace.py --scenario_text '{random_seed: 1}' --until 12.5 --json $(RESULTS)/filter_trace_push1.json
 	DRAKE_ALLOW_NETWORK=meshcat $(PY) benchmarks/filter_trace.py --scenario_text '{random_seed: 1, tracking: {re_anchor_recognitions: 3}}' --until 12.5 --json $(RESULTS)/filter_trace_push1_re_anchor.json
 	for run in "Push 0 push" "Slip 0 slip" "Regrip 0 regrip" "Push 1 push_seed1" "Push 2 push_seed2" "Slip 1 slip_seed1"; do set -- $$run; \
