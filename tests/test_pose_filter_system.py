@@ -130,7 +130,8 @@ def test_a_wrong_first_recognition_starts_no_belief_with_initiation(needed):
     else:
         assert statuses[:2] == ["vision held: 1 of 3 recognitions agree",
                                 "vision held: 2 of 3 recognitions agree"]
-        assert "the estimate starts" in statuses[2]
+        assert "start the estimate" in statuses[2]
+        assert memory.re_anchors == 0
         assert all(s.startswith("vision fused") for s in statuses[3:])
         assert error < 1.5, statuses
 

@@ -396,8 +396,10 @@ class PoseTrackingFilter(LeafSystem):
         for Z, R, X_OC, _ in reversed(group):
             belief = self._filter.update(belief, Z, R, X_OC=X_OC, force=True,
                                          through_palm=palm).state
-        return (belief, f"vision fused: {needed} recognitions agree, the "
-                "estimate starts", ())
+        # Worded apart from a re-anchoring's "recognitions agree", which
+        # the filter counts.
+        return (belief, f"vision fused: {needed} agreeing recognitions "
+                "start the estimate", ())
 
     def _fuse_support(self, belief: FilterState, X_WP) -> FilterState:
         """The object stands upright on the believed table top."""
