@@ -128,8 +128,8 @@ def test_a_wrong_first_recognition_starts_no_belief_with_initiation(needed):
         assert all("rejected" in s for s in statuses), statuses
         assert error > 15.0
     else:
-        assert statuses[:2] == ["vision held: 1 of 3 recognitions agree",
-                                "vision held: 2 of 3 recognitions agree"]
+        assert statuses[:2] == ["vision held: 1 of 3 recognitions agreeing",
+                                "vision held: 2 of 3 recognitions agreeing"]
         assert "start the estimate" in statuses[2]
         assert memory.re_anchors == 0
         assert all(s.startswith("vision fused") for s in statuses[3:])

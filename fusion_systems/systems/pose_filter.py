@@ -389,15 +389,15 @@ class PoseTrackingFilter(LeafSystem):
                 group.append(c)
                 if len(group) == needed:
                     break
+        # (Worded apart from a re-anchoring's "recognitions agree", which
+        # the filter counts.)
         if len(group) < needed:
             return (belief, f"vision held: {len(group)} of {needed} "
-                    "recognitions agree", candidates)
+                    "recognitions agreeing", candidates)
         palm = belief.frame == "P"
         for Z, R, X_OC, _ in reversed(group):
             belief = self._filter.update(belief, Z, R, X_OC=X_OC, force=True,
                                          through_palm=palm).state
-        # Worded apart from a re-anchoring's "recognitions agree", which
-        # the filter counts.
         return (belief, f"vision fused: {needed} agreeing recognitions "
                 "start the estimate", ())
 
