@@ -29,6 +29,7 @@ from fusion_systems.cli.arguments import (add_scenario_arguments,
                                           check_json_path, loaded_scenario)
 from fusion_systems.pose_fitting import pose_error
 from fusion_systems.station import MakeFusionStation
+from fusion_systems.systems.pose_filter import RE_ANCHORED
 from fusion_systems.trial import MakeSimulator
 
 
@@ -110,7 +111,7 @@ def summarise(records: list[dict]) -> dict:
         "vision_rejected": len(rejected),
         "recognitions_rejected": sum("vision rejected" in r["status"]
                                      for r in recognitions),
-        "re_anchors": sum("recognitions agree" in r["status"]
+        "re_anchors": sum(RE_ANCHORED in r["status"]
                           for r in records),
         "contact_fits_fused": sum("contacts fused" in r["status"]
                                   for r in records),

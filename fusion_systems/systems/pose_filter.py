@@ -37,6 +37,8 @@ _FREE = 1e2
 # [w; v] in O, rad and m) before the object is taken to have moved.
 CONSISTENT_FITS = 3
 _FIT_AGREEMENT = np.array([np.radians(3.0)] * 3 + [0.003] * 3)
+# How a status ends when rejected recognitions re-anchored the belief.
+RE_ANCHORED = "recognitions agree the estimate is wrong"
 
 
 @dataclasses.dataclass(frozen=True)
@@ -286,7 +288,7 @@ class PoseTrackingFilter(LeafSystem):
                 belief, note, recognitions, candidates = self._fuse_vision(
                     context, belief, X_WP, slipping, recognitions, candidates)
                 counts["vision_updates"] += note.startswith("vision fused")
-                re_anchors += "recognitions agree" in note
+                re_anchors += note.endswith(RE_ANCHORED)
                 notes.append(note)
                 if phase in ON_TABLE and belief.X_FO is not None:
                     belief = self._fuse_support(belief, X_WP)
@@ -368,7 +370,7 @@ class PoseTrackingFilter(LeafSystem):
         update = self._filter.update(widened, Z, R, X_OC=X_OC, force=True,
                                      through_palm=belief.frame == "P")
         return (update.state, f"vision fused (NIS {update.nis:.1f}): {count} "
-                "recognitions agree the estimate is wrong", (0, None), ())
+                f"{RE_ANCHORED}", (0, None), ())
 
     def _initiate(self, belief: FilterState, candidate, recognised: bool,
                   candidates):
@@ -389,8 +391,6 @@ class PoseTrackingFilter(LeafSystem):
                 group.append(c)
                 if len(group) == needed:
                     break
-        # (Worded apart from a re-anchoring's "recognitions agree", which
-        # the filter counts.)
         if len(group) < needed:
             return (belief, f"vision held: {len(group)} of {needed} "
                     "recognitions agreeing", candidates)
