@@ -316,6 +316,17 @@ def tracking_table(results: Path) -> None:
                   "recovery"], rows)
 
 
+def _estimate(summary: dict | None, key: str) -> str:
+    """An estimate's median / maximum translation and median rotation over
+    the hold in W, or "–" where the run was not made."""
+    if summary is None:
+        return "–"
+    T = summary["tracking"][key]
+    return (f"{_cell(T['median_translation_mm'])} / "
+            f"{_cell(T['max_translation_mm'], 1)} mm, "
+            f"{_cell(T['median_rotation_deg'], 1)}°")
+
+
 SEEDED_RUNS = ("push", "slip", "regrip", "push_seed1", "push_seed2",
                "slip_seed1")
 # Push's push at 15 N (the Makefile's SHOVE), seeds 0-2.
@@ -335,18 +346,10 @@ def seeds_table(results: Path) -> None:
     def load(name):
         return _load_summary(results, name)
 
-    def estimate(summary, key):
-        if summary is None:
-            return "–"
-        T = summary["tracking"][key]
-        return (f"{_cell(T['median_translation_mm'])} / "
-                f"{_cell(T['max_translation_mm'], 1)} mm, "
-                f"{_cell(T['median_rotation_deg'], 1)}°")
-
     def re_anchored(summary, key):
         if summary is None:
             return "–"
-        return (f"{estimate(summary, key)} "
+        return (f"{_estimate(summary, key)} "
                 f"({summary['re_anchors'][key]} re-anchors)")
 
     rows = []
@@ -358,18 +361,18 @@ def seeds_table(results: Path) -> None:
         again = load(name + "_re_anchor")
         rows.append(
             f"| {name} | {motion.get('translation_mm')} mm, "
-            f"{motion.get('rotation_deg')}° | {estimate(summary, 'fused')} | "
-            f"{estimate(load(name + '_contact_only_fits'), 'fused')} | "
+            f"{motion.get('rotation_deg')}° | {_estimate(summary, 'fused')} | "
+            f"{_estimate(load(name + '_contact_only_fits'), 'fused')} | "
             f"{re_anchored(again, 'fused')} | "
-            f"{estimate(load(name + '_translation_tracks'), 'fused')} | "
-            f"{estimate(load(name + '_revolution'), 'fused')} | "
-            f"{estimate(load(name + '_palm_state'), 'fused')} | "
-            f"{estimate(summary, 'vision_only')} | "
+            f"{_estimate(load(name + '_translation_tracks'), 'fused')} | "
+            f"{_estimate(load(name + '_revolution'), 'fused')} | "
+            f"{_estimate(load(name + '_palm_state'), 'fused')} | "
+            f"{_estimate(summary, 'vision_only')} | "
             f"{re_anchored(again, 'vision_only')} | "
-            f"{estimate(load(name + '_translation_tracks'), 'vision_only')} | "
-            f"{estimate(load(name + '_revolution'), 'vision_only')} | "
-            f"{estimate(load(name + '_palm_state'), 'vision_only')} | "
-            f"{estimate(summary, 'touch_only')} | "
+            f"{_estimate(load(name + '_translation_tracks'), 'vision_only')} | "
+            f"{_estimate(load(name + '_revolution'), 'vision_only')} | "
+            f"{_estimate(load(name + '_palm_state'), 'vision_only')} | "
+            f"{_estimate(summary, 'touch_only')} | "
             f"{_placed(summary)} / {_placed(load(name + '_filter_drives'))} |")
     _print_table(["run", "true in-hand motion", "fused (filter)",
                   "fused, contact-only fits", "fused, re-anchoring",
@@ -475,14 +478,6 @@ def initiation_table(results: Path) -> None:
     the belief started on agreeing recognitions and slip judged on
     established contacts; "–" where that run was not made."""
 
-    def estimate(summary, key):
-        if summary is None:
-            return "–"
-        T = summary["tracking"][key]
-        return (f"{_cell(T['median_translation_mm'])} / "
-                f"{_cell(T['max_translation_mm'], 1)} mm, "
-                f"{_cell(T['median_rotation_deg'], 1)}°")
-
     rows = []
     for name in INITIATION_RUNS:
         summaries = [_load_summary(results, name + suffix)
@@ -490,7 +485,7 @@ def initiation_table(results: Path) -> None:
         if summaries[0] is None:
             continue
         rows.append(f"| {name} | " + " | ".join(
-            estimate(s, key) for key in ("fused", "vision_only")
+            _estimate(s, key) for key in ("fused", "vision_only")
             for s in summaries) + " |")
     _print_table(["run"] + [f"{who}, {label}" for who in ("fused",
                                                           "vision only")
