@@ -43,7 +43,7 @@ test: setup
 	DRAKE_ALLOW_NETWORK=meshcat $(PY) -m pytest -q -ra -n auto --maxprocesses 4 --dist worksteal
 
 # Every number and figure README.md quotes, from the JSON these write (about
-# twenty hours on 2 cores: the three 50-trial can sweeps and the 25-trial
+# twenty-two hours on 2 cores: the three 50-trial can sweeps and the 25-trial
 # sweeps over the objects, plain, with the probe, with one model error in
 # the fit, with each sample's own, with the model's normal error and with
 # both, about one to two hours each, and the 6-trial sweep with the arm calibrated).
