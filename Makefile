@@ -102,7 +102,8 @@ results: setup
 	  $(RUN) --scenario_name $$1 --scenario_text '{arm_calibration: {enabled: true}, tracking: {$(INITIATION)}}' --out $(RESULTS)/$$2_arm_calibrated_initiation; \
 	  $(RUN) --scenario_name $$1 --scenario_text '{arm_calibration: {enabled: true}, tracking: {$(FULL_WINDOW)}}' --out $(RESULTS)/$$2_arm_calibrated_full_window; \
 	  $(RUN) --scenario_name $$1 --scenario_text '{arm_calibration: {enabled: true}, tracking: {$(INITIATION), $(FULL_WINDOW)}}' --out $(RESULTS)/$$2_arm_calibrated_initiation_full_window; \
-	  $(RUN) --scenario_name $$1 --scenario_text '{arm_calibration: {enabled: true}, tracking: {$(INITIATION), $(FULL_WINDOW), tracks_measure_rotation: false}}' --out $(RESULTS)/$$2_arm_calibrated_initiation_full_window_translation_tracks; done
+	  $(RUN) --scenario_name $$1 --scenario_text '{arm_calibration: {enabled: true}, tracking: {$(INITIATION), $(FULL_WINDOW), tracks_measure_rotation: false}}' --out $(RESULTS)/$$2_arm_calibrated_initiation_full_window_translation_tracks; \
+	  $(RUN) --scenario_name $$1 --scenario_text '{arm_calibration: {enabled: true}, tracking: {$(INITIATION), $(FULL_WINDOW), revolution_turn_from_recognitions: true}}' --out $(RESULTS)/$$2_arm_calibrated_initiation_full_window_revolution; done
 	DRAKE_ALLOW_NETWORK=meshcat $(PY) benchmarks/filter_trace.py --scenario_text '{arm_calibration: {enabled: true}}' --until 8.5 --json $(RESULTS)/filter_trace_push_arm_calibrated.json
 	DRAKE_ALLOW_NETWORK=meshcat $(PY) benchmarks/filter_trace.py --scenario_text '{arm_calibration: {enabled: true}, tracking: {$(INITIATION)}}' --until 8.5 --json $(RESULTS)/filter_trace_push_arm_calibrated_initiation.json
 	DRAKE_ALLOW_NETWORK=meshcat $(PY) benchmarks/filter_trace.py --scenario_text '{random_seed: 1}' --until 12.5 --json $(RESULTS)/filter_trace_push1.json
