@@ -4,10 +4,13 @@ from pydrake.math import RigidTransform, RollPitchYaw
 
 from conftest import needs_shared_data
 from fusion_systems.vision.depth_noise import add_depth_noise
+from fusion_systems.vision.camera import default_X_WC
 from fusion_systems.vision.recognition import (STATUS_GEOMETRY, RecognitionOptions,
-                                               recognise)
+                                               recognise, without_turn)
 from fusion_systems.vision.reference_model import build_reference_model
 from fusion_systems.vision.scene import Occluder, render_scene
+from fusion_systems.vision.simulated_acquisition import (
+    DEFAULT_X_WB_ACQUISITION, acquire_object, acquisition_camera_poses)
 
 X_WO_CAN = RigidTransform(RollPitchYaw(0.0, 0.0, 0.4), [0.51, 0.02, 0.0])
 
@@ -133,3 +136,59 @@ def test_rescue_does_not_take_a_similar_shape_for_the_model(can_model, can_view)
                            X_WC=view.X_WC, options=options)
         assert "rescue" in result.times_s
         assert not result.success and result.X_WO is None
+
+
+def _turn_error_deg(X_WO_true: RigidTransform, result) -> np.ndarray:
+    """The rotation error's rotation vector (deg) in the true O; its z is
+    the upright can's turn about its axis."""
+    aa = (X_WO_true.rotation().inverse() @ result.X_WO.rotation()).ToAngleAxis()
+    return np.degrees(aa.angle() * aa.axis())
+
+
+def test_without_turn_takes_out_the_turn_about_an_off_centre_axis():
+    # The axis along z through c, 5 cm from O's origin.
+    c = np.array([0.05, 0.0, 0.0])
+    u = np.r_[0.0, 0.0, 1.0, np.cross(c, [0.0, 0.0, 1.0])]
+    X_from = RigidTransform(RollPitchYaw(0.3, -0.2, 1.0), [0.1, 0.2, 0.7])
+    turn = (RigidTransform(c) @ RigidTransform(RollPitchYaw(0.0, 0.0, np.radians(4.0)), np.zeros(3))
+            @ RigidTransform(-c))
+    # A turn alone is taken out, to first order (4 deg at 5 cm: 0.12 mm).
+    kept = RigidTransform(without_turn(X_from.GetAsMatrix4(),
+                                       (X_from @ turn).GetAsMatrix4(), u))
+    assert np.linalg.norm(kept.translation() - X_from.translation()) < 2e-4
+    assert np.degrees((X_from.rotation().inverse() @ kept.rotation())
+                      .ToAngleAxis().angle()) < 1e-6
+    # A tilt and a shift with no part along the turn are kept exactly.
+    tilt = RigidTransform(RollPitchYaw(np.radians(2.0), 0.0, 0.0), [0.003, 0.0, 0.001])
+    X_to = (X_from @ tilt).GetAsMatrix4()
+    np.testing.assert_allclose(without_turn(X_from.GetAsMatrix4(), X_to, u),
+                               X_to, atol=1e-12)
+
+
+def test_icp_can_leave_the_turn_to_the_features():
+    # A one-view model of the can, and a post in front of the can's left
+    # edge: ICP of the model on the depth left visible turns the can
+    # about its axis, which depth on a can cannot see.
+    X_WC = acquisition_camera_poses(default_X_WC(),
+                                    DEFAULT_X_WB_ACQUISITION.translation(), 1)
+    model, _ = acquire_object("can", X_WC_believed=X_WC)
+    X_WO = RigidTransform([0.5, 0.0, 0.0]) @ RigidTransform(
+        np.array(model.metadata["X_BO"]))
+    post = Occluder("box", (0.02, 0.02, 0.2), RigidTransform([0.45, -0.02, 0.1]))
+    view = render_scene([("can", RigidTransform([0.5, 0.0, 0.0]))], extra=[post])
+    depth = add_depth_noise(view.depth, focal_length=view.intrinsics.fx, rng=0)
+    results = [recognise(view.rgb, depth, view.intrinsics, [model],
+                         X_WC=view.X_WC, options=options)
+               for options in (RecognitionOptions(), RecognitionOptions(icp=False),
+                               RecognitionOptions(icp_keeps_feature_turn=True))]
+    assert all(r.status == "ok" for r in results), [r.status for r in results]
+    plain, features, kept = results
+    assert plain.icp_used and kept.icp_used
+    e_plain, e_features, e_kept = (_turn_error_deg(X_WO, r) for r in results)
+    # ICP turned the can (by 2.8 deg here) ...
+    assert abs(e_plain[2] - e_features[2]) > 1.0, (e_plain, e_features)
+    # ... with the switch the turn is the features' least squares', and the
+    # rest of ICP's correction (the tilt, the position) is kept.
+    assert abs(e_kept[2] - e_features[2]) < 0.05, (e_kept, e_features)
+    np.testing.assert_allclose(e_kept[:2], e_plain[:2], atol=0.02)
+    np.testing.assert_allclose(kept.translation_W, plain.translation_W, atol=5e-4)

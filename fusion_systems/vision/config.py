@@ -205,6 +205,14 @@ class RecognitionOptions:
     # (tests/test_vision_uncertainty.py) where Default's recognitions are
     # 20 deg off (README, "Recognitions' turn left to the features").
     revolution_turn_from_features: bool = False
+    # Whether the ICP refinement leaves that turn where the features' least
+    # squares put it: its change along the turn is taken out, so that the
+    # pose's turn, like the covariance's with revolution_turn_from_features,
+    # is the features'. Off: ICP of the one-view can on the depth points
+    # the hand leaves visible turns the pose 6-9 deg away from the true
+    # turn, beside a covariance that says only the features saw it (README,
+    # "The turn the depth cannot see, in the pose as in its covariance").
+    icp_keeps_feature_turn: bool = False
     # The geometric recogniser's tuning.
     fpfh: FpfhOptions = dataclasses.field(default_factory=FpfhOptions)
     # Seed of the RANSACs (the table plane's and the features').
