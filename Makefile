@@ -64,6 +64,10 @@ CORRELATED := tracking: {vision_correlation_s: 1.9}
 # recognitions").
 INITIATION := initiation_recognitions: 3
 FULL_WINDOW := slip: {full_window: true}
+# The recognitions' depth blind to the can's turn about its axis, and their
+# ICP keeping the features' turn (README, "The turn the depth cannot see").
+TURN_FEATURES := vision: {recognition: {revolution_turn_from_features: true}}
+TURN_FEATURES_ICP := vision: {recognition: {revolution_turn_from_features: true, icp_keeps_feature_turn: true}}
 results: setup
 	$(RUN) --out $(RESULTS)/default
 	$(RUN) --scenario_name Ideal --out $(RESULTS)/ideal
@@ -102,8 +106,12 @@ results: setup
 	  $(RUN) --scenario_name $$1 --scenario_text '{arm_calibration: {enabled: true}, tracking: {$(INITIATION)}}' --out $(RESULTS)/$$2_arm_calibrated_initiation; \
 	  $(RUN) --scenario_name $$1 --scenario_text '{arm_calibration: {enabled: true}, tracking: {$(FULL_WINDOW)}}' --out $(RESULTS)/$$2_arm_calibrated_full_window; \
 	  $(RUN) --scenario_name $$1 --scenario_text '{arm_calibration: {enabled: true}, tracking: {$(INITIATION), $(FULL_WINDOW)}}' --out $(RESULTS)/$$2_arm_calibrated_initiation_full_window; \
-	  $(RUN) --scenario_name $$1 --scenario_text '{arm_calibration: {enabled: true}, tracking: {$(INITIATION), $(FULL_WINDOW), tracks_measure_rotation: false}}' --out $(RESULTS)/$$2_arm_calibrated_initiation_full_window_translation_tracks; \
-	  $(RUN) --scenario_name $$1 --scenario_text '{arm_calibration: {enabled: true}, tracking: {$(INITIATION), $(FULL_WINDOW), revolution_turn_from_recognitions: true}}' --out $(RESULTS)/$$2_arm_calibrated_initiation_full_window_revolution; done
+	  $(RUN) --scenario_name $$1 --scenario_text '{arm_calibration: {enabled: true}, tracking: {$(INITIATION), $(FULL_WINDOW), tracks_measure_rotation: false}}' --out $(RESULTS)/$$2_arm_calibrated_initiation_full_window_translation_tracks; done
+	for run in "Push push" "Slip slip" "Regrip regrip"; do set -- $$run; \
+	  [ $$1 != Regrip ] || $(RUN) --scenario_name $$1 --scenario_text '{arm_calibration: {enabled: true}, tracking: {$(INITIATION), $(FULL_WINDOW)}}' --out $(RESULTS)/$$2_arm_calibrated_initiation_full_window; \
+	  $(RUN) --scenario_name $$1 --scenario_text '{arm_calibration: {enabled: true}, tracking: {$(INITIATION), $(FULL_WINDOW), revolution_turn_from_recognitions: true}}' --out $(RESULTS)/$$2_arm_calibrated_initiation_full_window_revolution; \
+	  $(RUN) --scenario_name $$1 --scenario_text '{arm_calibration: {enabled: true}, tracking: {$(INITIATION), $(FULL_WINDOW), revolution_turn_from_recognitions: true}, $(TURN_FEATURES)}' --out $(RESULTS)/$$2_arm_calibrated_initiation_full_window_revolution_features; \
+	  $(RUN) --scenario_name $$1 --scenario_text '{arm_calibration: {enabled: true}, tracking: {$(INITIATION), $(FULL_WINDOW), revolution_turn_from_recognitions: true}, $(TURN_FEATURES_ICP)}' --out $(RESULTS)/$$2_arm_calibrated_initiation_full_window_revolution_features_icp; done
 	DRAKE_ALLOW_NETWORK=meshcat $(PY) benchmarks/filter_trace.py --scenario_text '{arm_calibration: {enabled: true}}' --until 8.5 --json $(RESULTS)/filter_trace_push_arm_calibrated.json
 	DRAKE_ALLOW_NETWORK=meshcat $(PY) benchmarks/filter_trace.py --scenario_text '{arm_calibration: {enabled: true}, tracking: {$(INITIATION)}}' --until 8.5 --json $(RESULTS)/filter_trace_push_arm_calibrated_initiation.json
 	for scenario in Push Slip; do \

@@ -492,6 +492,44 @@ def initiation_table(results: Path) -> None:
                             for _, label in INITIATION_VARIANTS], rows)
 
 
+TURN_RUNS = ("push_arm_calibrated", "slip_arm_calibrated",
+             "regrip_arm_calibrated")
+# Each step makes one more measurement leave the can's turn about its axis
+# to what sees it (README, "The turn the depth cannot see").
+TURN_VARIANTS = (
+    ("_initiation_full_window", "both"),
+    ("_initiation_full_window_revolution", "+ shape blind to the turn"),
+    ("_initiation_full_window_revolution_features",
+     "+ recognitions' depth blind to it"),
+    ("_initiation_full_window_revolution_features_icp",
+     "+ recognitions' ICP keeps the features' turn"))
+
+
+def turn_table(results: Path) -> None:
+    """The arm-calibrated tracking runs with the belief started on agreeing
+    recognitions and slip on established contacts, as each measurement
+    that cannot see the can's turn about its axis is made to leave it:
+    per estimate the median / maximum translation and median rotation over
+    the hold in W, the fused maximum rotation and recovery, and where the
+    can was set down."""
+    rows = []
+    for name in TURN_RUNS:
+        for suffix, label in TURN_VARIANTS:
+            summary = _load_summary(results, name + suffix)
+            if summary is None:
+                continue
+            fused = summary["tracking"]["fused"]
+            recovery = ("never" if fused["recovery_s"] is None
+                        else f"{fused['recovery_s']:.2f} s")
+            rows.append(f"| {name} | {label} | " + " | ".join(
+                _estimate(summary, key)
+                for key in ("fused", "vision_only", "touch_only"))
+                + f" | {_cell(fused['max_rotation_deg'], 1)}° | {recovery} | "
+                f"{_placed(summary)} |")
+    _print_table(["run", "measurements", "fused", "vision only", "touch only",
+                  "fused max rotation", "fused recovery", "placed"], rows)
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("results", type=Path)
@@ -502,6 +540,7 @@ def main(argv=None) -> int:
     tracking_table(args.results)
     seeds_table(args.results)
     initiation_table(args.results)
+    turn_table(args.results)
     placement_table(args.results)
     vision_table(args.results)
     reality_gap_table(args.results)

@@ -6,7 +6,7 @@ from conftest import needs_shared_data
 from fusion_systems.vision.depth_noise import add_depth_noise
 from fusion_systems.vision.camera import default_X_WC
 from fusion_systems.vision.recognition import (STATUS_GEOMETRY, RecognitionOptions,
-                                               recognise, without_turn)
+                                               recognise)
 from fusion_systems.vision.reference_model import build_reference_model
 from fusion_systems.vision.scene import Occluder, render_scene
 from fusion_systems.vision.simulated_acquisition import (
@@ -143,26 +143,6 @@ def _turn_error_deg(X_WO_true: RigidTransform, result) -> np.ndarray:
     the upright can's turn about its axis."""
     aa = (X_WO_true.rotation().inverse() @ result.X_WO.rotation()).ToAngleAxis()
     return np.degrees(aa.angle() * aa.axis())
-
-
-def test_without_turn_takes_out_the_turn_about_an_off_centre_axis():
-    # The axis along z through c, 5 cm from O's origin.
-    c = np.array([0.05, 0.0, 0.0])
-    u = np.r_[0.0, 0.0, 1.0, np.cross(c, [0.0, 0.0, 1.0])]
-    X_from = RigidTransform(RollPitchYaw(0.3, -0.2, 1.0), [0.1, 0.2, 0.7])
-    turn = (RigidTransform(c) @ RigidTransform(RollPitchYaw(0.0, 0.0, np.radians(4.0)), np.zeros(3))
-            @ RigidTransform(-c))
-    # A turn alone is taken out, to first order (4 deg at 5 cm: 0.12 mm).
-    kept = RigidTransform(without_turn(X_from.GetAsMatrix4(),
-                                       (X_from @ turn).GetAsMatrix4(), u))
-    assert np.linalg.norm(kept.translation() - X_from.translation()) < 2e-4
-    assert np.degrees((X_from.rotation().inverse() @ kept.rotation())
-                      .ToAngleAxis().angle()) < 1e-6
-    # A tilt and a shift with no part along the turn are kept exactly.
-    tilt = RigidTransform(RollPitchYaw(np.radians(2.0), 0.0, 0.0), [0.003, 0.0, 0.001])
-    X_to = (X_from @ tilt).GetAsMatrix4()
-    np.testing.assert_allclose(without_turn(X_from.GetAsMatrix4(), X_to, u),
-                               X_to, atol=1e-12)
 
 
 def test_icp_can_leave_the_turn_to_the_features():

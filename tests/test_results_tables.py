@@ -159,3 +159,25 @@ def test_arm_calibration_table_gives_each_seed_s_session_once(tmp_path, capsys):
     rows = _printed_rows(capsys, "| ")
     assert len(rows) == 1 + 3 + 1  # header, one row per seed, the median
     assert rows[-1] == "| median | | 4.00 | 0.70 | 0.50 | 0.10 |"
+
+
+def test_turn_table_gives_each_variant_a_row_with_its_placement(
+        tmp_path, capsys):
+    tables = load_module(PROJECT_ROOT / "benchmarks" / "results_tables.py",
+                         "results_tables")
+    for name, fused, error in (
+            ("push_arm_calibrated_initiation_full_window", 2.4, 4.2),
+            ("push_arm_calibrated_initiation_full_window_revolution_features",
+             1.9, 3.1)):
+        summary = _summary(fused)
+        summary.update(placement_error_mm=error, success=error <= 5.0,
+                       final_phase="done")
+        _write_run(tmp_path, name, summary)
+    tables.turn_table(tmp_path)
+    assert _printed_rows(capsys, "| push") == [
+        "| push_arm_calibrated | both | 2.40 / 10.0 mm, 4.0° | "
+        "12.00 / 10.0 mm, 4.0° | 5.60 / 10.0 mm, 4.0° | 9.0° | 0.50 s | "
+        "4.2 mm, success |",
+        "| push_arm_calibrated | + recognitions' depth blind to it | "
+        "1.90 / 10.0 mm, 4.0° | 12.00 / 10.0 mm, 4.0° | 5.60 / 10.0 mm, 4.0° | "
+        "9.0° | 0.50 s | 3.1 mm, success |"]

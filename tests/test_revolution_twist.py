@@ -1,14 +1,16 @@
 """The continuous symmetry of a model (pose_fitting.symmetry.revolution_twist):
 a body of revolution's turn about its axis, which depth and contacts cannot
 see; and the filter's removal of a measurement's claim on it
-(pose_fitting.prior.without_direction)."""
+(pose_fitting.prior.without_direction), and of a pose change's turn
+(pose_fitting.prior.without_turn)."""
 
 import numpy as np
 import pytest
+from pydrake.math import RigidTransform, RollPitchYaw
 
 from fusion_systems.pose_fitting.symmetry import revolution_twist
 from fusion_systems.pose_fitting.prior import (blind_covariance, blind_projection,
-                                              without_direction)
+                                              without_direction, without_turn)
 
 
 def _can(centre, n=4000, noise=0.0):
@@ -152,3 +154,22 @@ def test_a_pose_measurement_made_blind_to_a_direction():
                                Pi.T @ np.linalg.inv(R) @ Pi, rtol=1e-6,
                                atol=1e-6 * np.trace(np.linalg.inv(R)))
     assert u @ H @ u == pytest.approx(1e-2, rel=1e-3)
+
+
+def test_without_turn_takes_out_the_turn_about_an_off_centre_axis():
+    # The axis along z through c, 5 cm from O's origin.
+    c = np.array([0.05, 0.0, 0.0])
+    u = np.r_[0.0, 0.0, 1.0, np.cross(c, [0.0, 0.0, 1.0])]
+    X_from = RigidTransform(RollPitchYaw(0.3, -0.2, 1.0), [0.1, 0.2, 0.7])
+    turn = (RigidTransform(c)
+            @ RigidTransform(RollPitchYaw(0.0, 0.0, np.radians(4.0)), np.zeros(3))
+            @ RigidTransform(-c))
+    # A turn alone is taken out, to first order (4 deg at 5 cm: 0.12 mm).
+    kept = without_turn(X_from, X_from @ turn, u)
+    assert np.linalg.norm(kept.translation() - X_from.translation()) < 2e-4
+    assert np.degrees((X_from.rotation().inverse() @ kept.rotation())
+                      .ToAngleAxis().angle()) < 1e-6
+    # A tilt and a shift with no part along the turn are kept exactly.
+    tilt = RigidTransform(RollPitchYaw(np.radians(2.0), 0.0, 0.0), [0.003, 0.0, 0.001])
+    np.testing.assert_allclose(without_turn(X_from, X_from @ tilt, u).GetAsMatrix4(),
+                               (X_from @ tilt).GetAsMatrix4(), atol=1e-12)

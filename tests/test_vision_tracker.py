@@ -8,7 +8,8 @@ from pydrake.math import RigidTransform, RollPitchYaw
 from conftest import box_model
 from fusion_systems.metrics import transform_error
 from fusion_systems.tracking import TrackingModel, track_object
-from fusion_systems.tracking.tracker import fit_table_plane
+from fusion_systems.tracking.tracker import (TrackResult, fit_table_plane,
+                                             with_recognition_turn)
 from fusion_systems.vision.camera import CameraIntrinsics, look_at
 
 INTRINSICS = CameraIntrinsics(width=320, height=240, fx=262.5, fy=262.5,
@@ -112,3 +113,30 @@ def test_says_when_it_lost_the_object(scene):
     assert not empty.valid and "depth points" in empty.status
     with pytest.raises(ValueError, match="depth must be"):
         track_object(depth[:10], INTRINSICS, X_WC, model, X_WO)
+
+
+def test_a_track_from_a_recognition_can_keep_the_recognition_s_turn():
+    # The can's axis along O's z through its origin; ICP turned the
+    # recognition 3 deg about it and moved it 2 mm and 1 deg across.
+    u = np.array([0.0, 0.0, 1.0, 0.0, 0.0, 0.0])
+    X_rec = RigidTransform(RollPitchYaw(0.0, 0.0, 0.4), [0.5, 0.0, 0.06])
+    across = RigidTransform(RollPitchYaw(np.radians(1.0), 0.0, 0.0), [0.002, 0.0, 0.0])
+    turned = RigidTransform(RollPitchYaw(0.0, 0.0, np.radians(3.0)), np.zeros(3))
+    track_sigmas = np.array([0.01, 0.01, 0.005, 0.001, 0.001, 0.001])
+    track = TrackResult(True, "tracked", X_WO=X_rec @ turned @ across,
+                        covariance=np.diag(track_sigmas**2))
+    recognition_sigmas = np.array([0.02, 0.02, 0.05, 0.003, 0.003, 0.003])
+    kept = with_recognition_turn(track, X_rec, np.diag(recognition_sigmas**2), u)
+    # The turn is the recognition's, to first order (the 2 mm shift was
+    # made in the turned frame: 0.1 mm); what else ICP moved is kept.
+    translation, rotation = transform_error(kept.X_WO, X_rec @ across)
+    assert translation < 2e-4 and np.degrees(rotation) < 0.1
+    # Its variance is the recognition's; the other sigmas the track's.
+    np.testing.assert_allclose(np.sqrt(np.diag(kept.covariance)),
+                               np.r_[track_sigmas[:2], 0.05, track_sigmas[3:]],
+                               rtol=1e-9)
+    # A lost track stays lost; a recognition without a variance is refused.
+    lost = TrackResult(False, "lost: 3 points paired")
+    assert with_recognition_turn(lost, X_rec, np.eye(6), u) is lost
+    with pytest.raises(ValueError, match="covariance_recognition"):
+        with_recognition_turn(track, X_rec, np.diag(np.full(6, np.inf)), u)

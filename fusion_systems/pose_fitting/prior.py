@@ -85,6 +85,15 @@ def turn_coordinate(u: np.ndarray) -> np.ndarray:
     return np.concatenate([u[:3], np.zeros(3)]) / float(u[:3] @ u[:3])
 
 
+def without_turn(X_from: RigidTransform, X_to: RigidTransform,
+                 u: np.ndarray) -> RigidTransform:
+    """The pose ``X_to`` with the turn along the twist ``u`` (in O,
+    ``symmetry.revolution_twist``) that it adds to ``X_from`` taken out
+    (:func:`blind_projection` of the change, to first order): every other
+    part of the change is kept."""
+    return X_from @ error_transform(blind_projection(u) @ pose_error(X_from, X_to))
+
+
 def without_direction(P: np.ndarray, delta: np.ndarray, Sigma: np.ndarray,
                       u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """A MAP fit's posterior (shift ``delta`` from the prior's mean,

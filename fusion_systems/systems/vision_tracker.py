@@ -11,9 +11,11 @@ from pydrake.math import RigidTransform
 from pydrake.systems.framework import LeafSystem
 from pydrake.systems.sensors import ImageDepth32F
 
-from fusion_systems.tracking.tracker import (TrackerConfig, TrackingModel,
-                                             fit_table_plane, prediction_window,
-                                             track_object)
+from fusion_systems.pose_fitting.symmetry import revolution_twist
+from fusion_systems.tracking.tracker import (TrackResult, TrackerConfig,
+                                             TrackingModel, fit_table_plane,
+                                             prediction_window, track_object,
+                                             with_recognition_turn)
 from fusion_systems.vision.camera import CameraIntrinsics
 from fusion_systems.vision.config import DepthNoiseConfig
 from fusion_systems.vision.depth_noise import add_depth_noise
@@ -75,7 +77,10 @@ class VisionTracker(LeafSystem):
     registered on the depth); the table's plane is found in the first frame with
     depth and kept (the camera and the table stay put); ``recognition`` is
     the vision estimator's ``result``
-    (a RecognitionResult: a new successful one re-initialises the track).
+    (a RecognitionResult: a new successful one re-initialises the track;
+    with ``config.keep_recognition_turn`` that track keeps the
+    recognition's turn about the model's axis of revolution and its
+    variance, ``tracking.tracker.with_recognition_turn``).
     Outputs, from state: ``X_WO`` (abstract RigidTransform, the last tracked
     pose), ``covariance`` (abstract 6 x 6, its registration error [w; v] in
     O without the calibration's; inf before the first), ``valid`` (1, 1.0
@@ -106,6 +111,8 @@ class VisionTracker(LeafSystem):
                 spacing=self._self_filter.spacing, seed=seed)
             self._robot_context = kinematics.CreateModelContext()
         self._config = TrackerConfig() if config is None else config
+        self._revolution = (revolution_twist(self._model.points_O)
+                            if self._config.keep_recognition_turn else None)
         self._noise = depth_noise
         self._seed = int(seed)
         self._depth_in = self.DeclareAbstractInputPort(
@@ -167,6 +174,18 @@ class VisionTracker(LeafSystem):
             return previous.X_WO, "from the last track"
         return None, ""
 
+    def _with_recognition_turn(self, context, result: TrackResult) -> TrackResult:
+        """The track from a recognition with the recognition's turn
+        (``keep_recognition_turn``); lost when the recognition gives no
+        variance of that turn."""
+        recognition = self._recognition_in.Eval(context)
+        try:
+            return with_recognition_turn(result, recognition.X_WO,
+                                         recognition.covariance_O,
+                                         self._revolution)
+        except ValueError as error:
+            return TrackResult(False, f"lost: the recognition's turn ({error})")
+
     def _robot_pixels(self, context, depth, window, plane, T_robot):
         """The robot's pixels in the tracker's ``window`` and the
         self-filter's registration, refined from ``T_robot``; (None,
@@ -219,6 +238,8 @@ class VisionTracker(LeafSystem):
             result = track_object(z, self._intrinsics, self._X_WC, self._model,
                                   X_WO_start, exclude=exclude,
                                   table_plane_C=plane, config=self._config)
+            if source == "from recognition" and self._revolution is not None:
+                result = self._with_recognition_turn(context, result)
             status = result.status + (f" ({source})" if result.valid else "")
         ok = result is not None and result.valid
         state.get_mutable_abstract_state(self._state).set_value(

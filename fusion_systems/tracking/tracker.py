@@ -22,6 +22,8 @@ import numpy as np
 from pydrake.math import RigidTransform
 from scipy.spatial import cKDTree
 
+from fusion_systems.pose_fitting.prior import (blind_covariance, turn_coordinate,
+                                              without_turn)
 from fusion_systems.vision.camera import (CameraIntrinsics, depth_to_points,
                                          window_points)
 from fusion_systems.vision.geometry import (fit_plane, icp_point_to_plane,
@@ -31,7 +33,7 @@ from fusion_systems.vision.uncertainty import (registration_covariance,
                                                surface_information)
 
 __all__ = ["TrackResult", "TrackerConfig", "TrackingModel", "fit_table_plane",
-           "prediction_window", "track_object"]
+           "prediction_window", "track_object", "with_recognition_turn"]
 
 
 @dataclasses.dataclass
@@ -59,10 +61,21 @@ class TrackerConfig:
     # The depth noise sigma(z) = k z^2 (Kinect v1: k = 2.85e-3 / m,
     # Khoshelham & Oude Elberink 2012), for the covariance.
     depth_sigma_coefficient: float = 2.85e-3
+    # Whether a track that starts from a new recognition keeps the
+    # recognition's turn about the model's axis of revolution, when it has
+    # one (pose_fitting.symmetry.revolution_twist: the can), and the
+    # recognition's variance of it (with_recognition_turn). ICP on the depth
+    # cannot see that turn, yet on the one-view model it moves it and claims
+    # it through the model's shape, so the pose a filter takes as the
+    # recognition's is turned by the depth the hand leaves visible (README,
+    # "The turn the depth cannot see").
+    keep_recognition_turn: bool = False
 
     def __post_init__(self):
         for field in dataclasses.fields(self):
             value = getattr(self, field.name)
+            if isinstance(value, bool):
+                continue
             if not (np.isfinite(value) and value > 0):
                 raise ValueError(f"tracking.tracker.{field.name} must be "
                                  f"positive, got {value!r}")
@@ -243,3 +256,32 @@ def track_object(depth: np.ndarray, intrinsics: CameraIntrinsics,
     return TrackResult(True, "tracked", X_WO=X_WC @ X_CO,
                        covariance=covariance, **stats)
 
+
+def with_recognition_turn(result: TrackResult, X_WO_recognition: RigidTransform,
+                          covariance_recognition: np.ndarray,
+                          u: np.ndarray) -> TrackResult:
+    """A track that started from a recognition, with the recognition's turn
+    along the twist ``u`` (in O, ``symmetry.revolution_twist``): the
+    track's change of that turn taken out of its pose
+    (``prior.without_turn``), and its covariance's depth made blind to the
+    turn with the recognition's variance of it there
+    (``prior.blind_covariance``). Everything else the depth saw is kept.
+    A lost track is returned as it is.
+
+    Raises:
+        ValueError: ``covariance_recognition`` not a finite 6 x 6 whose
+            variance of the turn is positive.
+    """
+    if not result.valid:
+        return result
+    covariance = np.asarray(covariance_recognition, float)
+    turn = turn_coordinate(np.asarray(u, float))
+    variance = (float(turn @ covariance @ turn) if covariance.shape == (6, 6)
+                and np.all(np.isfinite(covariance)) else float("nan"))
+    if not variance > 0:
+        raise ValueError("covariance_recognition must be a finite 6 x 6 with a "
+                         f"positive variance of the turn, got shape "
+                         f"{covariance.shape} and variance {variance!r}")
+    return dataclasses.replace(
+        result, X_WO=without_turn(X_WO_recognition, result.X_WO, u),
+        covariance=blind_covariance(result.covariance, u, variance))

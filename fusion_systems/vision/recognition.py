@@ -60,8 +60,7 @@ from scipy.optimize import least_squares
 from scipy.spatial import cKDTree
 
 from fusion_systems.model_store.record import ObjectModel
-from fusion_systems.pose_fitting.prior import (blind_projection, error_transform,
-                                               pose_error)
+from fusion_systems.pose_fitting.prior import without_turn
 from fusion_systems.pose_fitting.symmetry import revolution_twist
 from fusion_systems.vision.camera import CameraIntrinsics, backproject, depth_to_points
 from fusion_systems.vision.config import RecognitionOptions
@@ -559,7 +558,8 @@ def _refine(T: np.ndarray, model: ObjectModel, p_O: np.ndarray, p_C: np.ndarray,
         u = (_revolution(model) if T_icp is not None
              and options.icp_keeps_feature_turn else None)
         if u is not None:
-            T_icp = without_turn(T, T_icp, u)
+            T_icp = without_turn(RigidTransform(T), RigidTransform(T_icp),
+                                 u).GetAsMatrix4()
         if T_icp is not None:
             change = RigidTransform(np.linalg.inv(T) @ T_icp)
             if (np.linalg.norm(change.translation()) < options.icp_max_change[0]
@@ -608,17 +608,6 @@ def _revolution(model: ObjectModel) -> np.ndarray | None:
     computed once per model."""
     return _per_model(model, "revolution",
                       lambda m: revolution_twist(m.points_O))
-
-
-def without_turn(T_from: np.ndarray, T_to: np.ndarray,
-                 u: np.ndarray) -> np.ndarray:
-    """The pose ``T_to`` (X_CO 4x4) with the turn along the twist ``u``
-    (in O, ``symmetry.revolution_twist``) that it adds to ``T_from`` taken
-    out (``prior.blind_projection`` of the change, to first order): every
-    other part of the change is kept."""
-    X_from = RigidTransform(T_from)
-    change = pose_error(X_from, RigidTransform(T_to))
-    return (X_from @ error_transform(blind_projection(u) @ change)).GetAsMatrix4()
 
 
 def _joint_fit(T: np.ndarray, model: ObjectModel, p_O: np.ndarray,
