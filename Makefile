@@ -43,7 +43,7 @@ test: setup
 	DRAKE_ALLOW_NETWORK=meshcat $(PY) -m pytest -q -ra -n auto --maxprocesses 4 --dist worksteal
 
 # Every number and figure README.md quotes, from the JSON these write (about
-# twenty-two hours on 2 cores: the three 50-trial can sweeps and the 25-trial
+# twenty-four hours on 2 cores: the three 50-trial can sweeps and the 25-trial
 # sweeps over the objects, plain, with the probe, with one model error in
 # the fit, with each sample's own, with the model's normal error and with
 # both, about one to two hours each, and the 6-trial sweep with the arm calibrated).
@@ -65,9 +65,11 @@ CORRELATED := tracking: {vision_correlation_s: 1.9}
 INITIATION := initiation_recognitions: 3
 FULL_WINDOW := slip: {full_window: true}
 # The recognitions' depth blind to the can's turn about its axis, and their
-# ICP keeping the features' turn (README, "The turn the depth cannot see").
+# ICP keeping the features' turn (README, "The turn the depth cannot see";
+# the tracks from recognitions keep it with tracker: {keep_recognition_turn: true}).
 TURN_FEATURES := vision: {recognition: {revolution_turn_from_features: true}}
 TURN_FEATURES_ICP := vision: {recognition: {revolution_turn_from_features: true, icp_keeps_feature_turn: true}}
+TURN_TRACKING := revolution_turn_from_recognitions: true, tracker: {keep_recognition_turn: true}
 results: setup
 	$(RUN) --out $(RESULTS)/default
 	$(RUN) --scenario_name Ideal --out $(RESULTS)/ideal
@@ -111,7 +113,13 @@ results: setup
 	  [ $$1 != Regrip ] || $(RUN) --scenario_name $$1 --scenario_text '{arm_calibration: {enabled: true}, tracking: {$(INITIATION), $(FULL_WINDOW)}}' --out $(RESULTS)/$$2_arm_calibrated_initiation_full_window; \
 	  $(RUN) --scenario_name $$1 --scenario_text '{arm_calibration: {enabled: true}, tracking: {$(INITIATION), $(FULL_WINDOW), revolution_turn_from_recognitions: true}}' --out $(RESULTS)/$$2_arm_calibrated_initiation_full_window_revolution; \
 	  $(RUN) --scenario_name $$1 --scenario_text '{arm_calibration: {enabled: true}, tracking: {$(INITIATION), $(FULL_WINDOW), revolution_turn_from_recognitions: true}, $(TURN_FEATURES)}' --out $(RESULTS)/$$2_arm_calibrated_initiation_full_window_revolution_features; \
-	  $(RUN) --scenario_name $$1 --scenario_text '{arm_calibration: {enabled: true}, tracking: {$(INITIATION), $(FULL_WINDOW), revolution_turn_from_recognitions: true}, $(TURN_FEATURES_ICP)}' --out $(RESULTS)/$$2_arm_calibrated_initiation_full_window_revolution_features_icp; done
+	  $(RUN) --scenario_name $$1 --scenario_text '{arm_calibration: {enabled: true}, tracking: {$(INITIATION), $(FULL_WINDOW), revolution_turn_from_recognitions: true}, $(TURN_FEATURES_ICP)}' --out $(RESULTS)/$$2_arm_calibrated_initiation_full_window_revolution_features_icp; \
+	  $(RUN) --scenario_name $$1 --scenario_text '{arm_calibration: {enabled: true}, tracking: {$(INITIATION), $(FULL_WINDOW), $(TURN_TRACKING)}, $(TURN_FEATURES_ICP)}' --out $(RESULTS)/$$2_arm_calibrated_initiation_full_window_revolution_features_icp_tracks; done
+	for run in "Push 1 push_seed1" "Push 2 push_seed2" "Slip 1 slip_seed1"; do set -- $$run; \
+	  $(RUN) --scenario_name $$1 --scenario_text "{random_seed: $$2, arm_calibration: {enabled: true}, tracking: {$(INITIATION), $(FULL_WINDOW)}}" --out $(RESULTS)/$$3_arm_calibrated_initiation_full_window; \
+	  $(RUN) --scenario_name $$1 --scenario_text "{random_seed: $$2, arm_calibration: {enabled: true}, tracking: {$(INITIATION), $(FULL_WINDOW), $(TURN_TRACKING)}, $(TURN_FEATURES_ICP)}" --out $(RESULTS)/$$3_arm_calibrated_initiation_full_window_revolution_features_icp_tracks; done
+	for run in "Push push" "Slip slip" "Regrip regrip"; do set -- $$run; \
+	  $(RUN) --scenario_name $$1 --scenario_text '{tracking: {$(INITIATION), $(FULL_WINDOW), $(TURN_TRACKING)}, $(TURN_FEATURES_ICP)}' --out $(RESULTS)/$$2_initiation_full_window_revolution_features_icp_tracks; done
 	DRAKE_ALLOW_NETWORK=meshcat $(PY) benchmarks/filter_trace.py --scenario_text '{arm_calibration: {enabled: true}}' --until 8.5 --json $(RESULTS)/filter_trace_push_arm_calibrated.json
 	DRAKE_ALLOW_NETWORK=meshcat $(PY) benchmarks/filter_trace.py --scenario_text '{arm_calibration: {enabled: true}, tracking: {$(INITIATION)}}' --until 8.5 --json $(RESULTS)/filter_trace_push_arm_calibrated_initiation.json
 	for scenario in Push Slip; do \

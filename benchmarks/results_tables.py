@@ -493,7 +493,9 @@ def initiation_table(results: Path) -> None:
 
 
 TURN_RUNS = ("push_arm_calibrated", "slip_arm_calibrated",
-             "regrip_arm_calibrated")
+             "regrip_arm_calibrated", "push_seed1_arm_calibrated",
+             "push_seed2_arm_calibrated", "slip_seed1_arm_calibrated",
+             "push", "slip", "regrip")
 # Each step makes one more measurement leave the can's turn about its axis
 # to what sees it (README, "The turn the depth cannot see").
 TURN_VARIANTS = (
@@ -502,7 +504,9 @@ TURN_VARIANTS = (
     ("_initiation_full_window_revolution_features",
      "+ recognitions' depth blind to it"),
     ("_initiation_full_window_revolution_features_icp",
-     "+ recognitions' ICP keeps the features' turn"))
+     "+ recognitions' ICP keeps the features' turn"),
+    ("_initiation_full_window_revolution_features_icp_tracks",
+     "+ tracks from recognitions keep it"))
 
 
 def turn_table(results: Path) -> None:
