@@ -515,13 +515,14 @@ def turn_table(results: Path) -> None:
     that cannot see the can's turn about its axis is made to leave it:
     per estimate the median / maximum translation and median rotation over
     the hold in W, the fused maximum rotation and recovery, and where the
-    can was set down."""
+    can was set down. A run without any switch's variant is left out."""
     rows = []
     for name in TURN_RUNS:
-        for suffix, label in TURN_VARIANTS:
-            summary = _load_summary(results, name + suffix)
-            if summary is None:
-                continue
+        made = [(label, summary) for suffix, label in TURN_VARIANTS
+                if (summary := _load_summary(results, name + suffix))]
+        if len(made) < 2:
+            continue
+        for label, summary in made:
             fused = summary["tracking"]["fused"]
             recovery = ("never" if fused["recovery_s"] is None
                         else f"{fused['recovery_s']:.2f} s")

@@ -173,8 +173,13 @@ def test_turn_table_gives_each_variant_a_row_with_its_placement(
         summary.update(placement_error_mm=error, success=error <= 5.0,
                        final_phase="done")
         _write_run(tmp_path, name, summary)
+    # A run made without any switch says nothing about them.
+    _write_run(tmp_path, "slip_arm_calibrated_initiation_full_window",
+               _summary(2.2))
     tables.turn_table(tmp_path)
-    assert _printed_rows(capsys, "| push") == [
+    out = capsys.readouterr().out
+    assert "| slip" not in out
+    assert [line for line in out.splitlines() if line.startswith("| push")] == [
         "| push_arm_calibrated | both | 2.40 / 10.0 mm, 4.0° | "
         "12.00 / 10.0 mm, 4.0° | 5.60 / 10.0 mm, 4.0° | 9.0° | 0.50 s | "
         "4.2 mm, success |",
