@@ -208,10 +208,10 @@ class RecognitionOptions:
     # Whether the ICP refinement leaves that turn where the features' least
     # squares put it: its change along the turn is taken out, so that the
     # pose's turn, like the covariance's with revolution_turn_from_features,
-    # is the features'. Off: ICP of the one-view can on the depth points
-    # the hand leaves visible turns the pose 6-9 deg away from the true
-    # turn, beside a covariance that says only the features saw it (README,
-    # "The turn the depth cannot see, in the pose as in its covariance").
+    # is the features'. Off: ICP of the one-view can on the depth points an
+    # occluder leaves visible turns the pose (2.8 deg behind a post in
+    # tests/test_recognition.py), beside a covariance that says only the
+    # features saw it (README, "The turn the depth cannot see").
     icp_keeps_feature_turn: bool = False
     # The geometric recogniser's tuning.
     fpfh: FpfhOptions = dataclasses.field(default_factory=FpfhOptions)

@@ -555,9 +555,8 @@ def _refine(T: np.ndarray, model: ObjectModel, p_O: np.ndarray, p_C: np.ndarray,
     if options.icp:
         start = time.perf_counter()
         T_icp, icp_rms, icp_fitness = _icp(T, model, depth, mask, intrinsics, options)
-        u = (_revolution(model) if T_icp is not None
-             and options.icp_keeps_feature_turn else None)
-        if u is not None:
+        u = _revolution(model) if options.icp_keeps_feature_turn else None
+        if T_icp is not None and u is not None:
             T_icp = without_turn(RigidTransform(T), RigidTransform(T_icp),
                                  u).GetAsMatrix4()
         if T_icp is not None:
