@@ -29,20 +29,28 @@ depth noise (``vision.depth_noise``) always on; the conditions
 - ``all``: every resting pose, other lights, colour noise, clutter and the
   hand together, calibrated;
 - ``all_multi_view``: ``all`` against models acquired from
-  ``--acquisition-views`` views;
+  ``--acquisition-views`` views; ``upright_multi_view`` and
+  ``lit_differently_multi_view``: those conditions against them (what a
+  model of every side buys, with and without the other lights);
 - ``all_oracle_reference_views``: ``all`` against reference views of the
   exact mesh (24 yaw views; an oracle: the robot has no exact mesh).
 
-Every condition but the last two recognises against the models acquired
-from one view (``vision.simulated_acquisition``: the object alone, upright
-at (0.5, 0, 0), through the believed camera pose, with the depth noise and,
+Every condition but the multi-view ones and the oracle recognises against
+the models acquired from one view (``vision.simulated_acquisition``: the
+object alone, upright at (0.5, 0, 0), through the believed camera pose, with the depth noise and,
 in the conditions whose images have it, the colour noise: one camera takes
 both) of every object of ``--objects``.
 
 Methods, on the same images: ``sift`` (``recognition.recognise``), ``fpfh``
 (``geometric_recognition.recognise_geometric``: FPFH + seeded RANSAC + ICP
 on the depth cloud) and ``combined`` (SIFT, and FPFH when SIFT fails: its
-time is SIFT's plus FPFH's then).
+time is SIFT's plus FPFH's then). ``--recognition`` and ``--acquisition``
+take YAML overrides of ``RecognitionOptions`` and ``AcquisitionConfig``
+(for example ``{equalise_brightness: true}`` in both: SIFT on
+brightness-equalised images, ``features.equalise_brightness``; or
+``{upsample_below: 200}`` in ``--acquisition``: the models' keypoints on
+the enlarged crop, as recognition's); the reference views follow
+``--recognition``'s ``equalise_brightness``.
 
 Scoring (simulator truth, through the true camera pose for the decisions):
 a result is *on* an object when the centre of the object's true mesh,
@@ -68,7 +76,7 @@ median visible fraction of the target.
 Usage:
     python benchmarks/vision.py [--trials N] [--seed S] [--objects A,B]
         [--conditions C1,C2] [--acquisition-views K] [--reference-views K]
-        [--tiny] [--json PATH]
+        [--recognition YAML] [--acquisition YAML] [--tiny] [--json PATH]
 """
 
 from __future__ import annotations
@@ -82,10 +90,12 @@ import time
 from pathlib import Path
 
 import numpy as np
+import yaml
 
 os.environ.setdefault("DRAKE_ALLOW_NETWORK", "meshcat")
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
+from pydrake.common.yaml import yaml_dump_typed, yaml_load_typed  # noqa: E402
 from pydrake.math import RigidTransform  # noqa: E402
 
 from fusion_systems.metrics import transform_error  # noqa: E402
@@ -96,8 +106,8 @@ from fusion_systems.vision.acquisition import chamfer_distance_mm  # noqa: E402
 from fusion_systems.vision.calibration import (calibrate_camera,  # noqa: E402
                                                inject_calibration_error)
 from fusion_systems.vision.colour_noise import add_colour_noise  # noqa: E402
-from fusion_systems.vision.config import (ColourNoiseConfig,  # noqa: E402
-                                          RecognitionOptions)
+from fusion_systems.vision.config import (AcquisitionConfig,  # noqa: E402
+                                          ColourNoiseConfig, RecognitionOptions)
 from fusion_systems.vision.depth_noise import add_depth_noise  # noqa: E402
 from fusion_systems.vision.geometric_recognition import \
     recognise_geometric  # noqa: E402
@@ -133,6 +143,9 @@ CONDITIONS = {
     "all": Condition(**_ALL),
     "all_multi_view": Condition(**_ALL, models="multi_view"),
     "all_oracle_reference_views": Condition(**_ALL, models="reference_views"),
+    # Last, so that the conditions before draw as they did without them.
+    "upright_multi_view": Condition(models="multi_view"),
+    "lit_differently_multi_view": Condition(lights=True, models="multi_view"),
 }
 METHODS = ("sift", "fpfh", "combined")
 SYMMETRIC = {"can"}
@@ -148,17 +161,19 @@ _PARKED = RigidTransform([-5.0, -5.0, -5.0])
 
 
 def acquired_models(names, views: int, X_WC_true, X_WC_believed, seed: int,
-                    colour_noise) -> dict:
+                    colour_noise, config: AcquisitionConfig | None = None) -> dict:
     """Per object, its model acquired at (0.5, 0, 0) from ``views`` views
     (``vision.simulated_acquisition``): the first view's camera pose is the
-    believed one, the others' the truth off by VIEW_ERROR."""
+    believed one, the others' the truth off by VIEW_ERROR; ``config``: the
+    acquisition's options."""
     true = acquisition_camera_poses(X_WC_true, DEFAULT_X_WB_ACQUISITION.translation(),
                                     views)
     believed = [X_WC_believed] + [
         inject_calibration_error(X, *VIEW_ERROR, seed=seed + k)
         for k, X in enumerate(true[1:], start=1)]
     return {name: acquire_object(name, views=views, X_WC_believed=believed,
-                                 colour_noise=colour_noise, seed=seed)[0]
+                                 colour_noise=colour_noise, config=config,
+                                 seed=seed)[0]
             for name in names}
 
 
@@ -291,6 +306,11 @@ def main(argv=None) -> dict:
     parser.add_argument("--acquisition-views", type=int, default=4)
     parser.add_argument("--reference-views", type=int, default=24,
                         help="views of the oracle's reference models")
+    parser.add_argument("--recognition", default="{}",
+                        help="YAML overrides of RecognitionOptions (its seed "
+                        "is --seed)")
+    parser.add_argument("--acquisition", default="{}",
+                        help="YAML overrides of the models' AcquisitionConfig")
     parser.add_argument("--tiny", action="store_true",
                         help="1 trial per condition, the can only, 2 "
                         "acquisition and 4 reference views, for tests")
@@ -307,7 +327,15 @@ def main(argv=None) -> dict:
     for c in conditions:
         if c not in CONDITIONS:
             parser.error(f"--conditions: unknown condition {c!r}; known: {list(CONDITIONS)}")
-    options = RecognitionOptions(seed=args.seed)
+    try:
+        options = dataclasses.replace(yaml_load_typed(
+            schema=RecognitionOptions, data=args.recognition), seed=args.seed)
+        acquisition = yaml_load_typed(schema=AcquisitionConfig, data=args.acquisition)
+    except (RuntimeError, ValueError) as error:
+        parser.error(f"--recognition / --acquisition: {error}")
+    if acquisition.equalise_brightness != options.equalise_brightness:
+        parser.error("--acquisition's equalise_brightness must equal "
+                     "--recognition's: recognition matches the models' features")
     colour_noise = ColourNoiseConfig()
 
     board_view = render_scene([])
@@ -328,12 +356,14 @@ def main(argv=None) -> dict:
     for source, miscalibrated, noisy in sorted(needed):
         if source == "reference_views":
             models[source, miscalibrated, noisy] = {
-                n: build_reference_model(n, n_views=args.reference_views) for n in names}
+                n: build_reference_model(n, n_views=args.reference_views,
+                                         equalise_brightness=options.equalise_brightness)
+                for n in names}
         else:
             views = 1 if source == "acquired" else args.acquisition_views
             models[source, miscalibrated, noisy] = acquired_models(
                 names, views, camera.true, camera.believed[miscalibrated],
-                args.seed, colour_noise if noisy else None)
+                args.seed, colour_noise if noisy else None, acquisition)
     built = ", ".join(s + (" miscalibrated" if m else "") + (" noisy colour" if n else "")
                       for s, m, n in models)
     print(f"models: {time.perf_counter() - start:.1f} s: {built}")
@@ -398,6 +428,8 @@ def main(argv=None) -> dict:
     summary.update({
         "objects": names, "seed": args.seed, "acquisition_views": args.acquisition_views,
         "reference_views": args.reference_views,
+        "recognition_options": yaml.safe_load(yaml_dump_typed(options)),
+        "acquisition_options": yaml.safe_load(yaml_dump_typed(acquisition)),
         "injected_calibration_error": {"translation_mm": 1e3 * MISCALIBRATION[0],
                                        "rotation_deg": float(np.degrees(MISCALIBRATION[1]))},
         "oracle": {"all_oracle_reference_views": "reference views of the exact mesh"},

@@ -40,8 +40,8 @@ from fusion_systems.paths import SCENARIOS_DIR
 from fusion_systems.pose_fitting import METHODS, RectifierOptions
 from fusion_systems.tracking.config import DisturbanceConfig, TrackingConfig
 from fusion_systems.vision.camera import kinect_camera_config
-from fusion_systems.vision.config import (ColourNoiseConfig, DepthNoiseConfig,
-                                          RecognitionOptions)
+from fusion_systems.vision.config import (AcquisitionConfig, ColourNoiseConfig,
+                                          DepthNoiseConfig, RecognitionOptions)
 
 DEFAULT_SCENARIO_FILE = SCENARIOS_DIR / "default.scenarios.yaml"
 DEFAULT_SCENARIO_NAME = "Default"
@@ -234,6 +234,10 @@ class VisionModelConfig:
     X_WO_acquisition: Transform = dataclasses.field(
         default_factory=lambda: Transform(RigidTransform([0.5, 0.0, 0.0])))
 
+    # "acquired": the acquisition's options (``acquisition.acquire_model``).
+    acquisition: AcquisitionConfig = dataclasses.field(
+        default_factory=AcquisitionConfig)
+
     def __post_init__(self):
         if self.source not in VISION_MODEL_SOURCES:
             raise ValueError(f"vision.model.source must be one of "
@@ -286,6 +290,14 @@ class VisionConfig:
             if phase not in tuple(Phase):
                 raise ValueError(f"vision.open_phases: {phase!r} is not a "
                                  f"phase; phases are {[p.value for p in Phase]}")
+        equalised = self.model.acquisition.equalise_brightness
+        if (self.model.source == "acquired"
+                and equalised != self.recognition.equalise_brightness):
+            raise ValueError(
+                "vision.model.acquisition.equalise_brightness "
+                f"({equalised}) must equal vision.recognition."
+                f"equalise_brightness ({self.recognition.equalise_brightness}):"
+                " recognition matches the model's SIFT features")
 
 
 @dataclasses.dataclass

@@ -245,9 +245,9 @@ def CalibrateCamera(hardware: Diagram, camera: CameraConfig, *,
 
 
 @functools.cache
-def _reference_model(name: str, camera_yaml: str) -> ObjectModel:
+def _reference_model(name: str, camera_yaml: str, equalise: bool) -> ObjectModel:
     camera = yaml_load_typed(schema=CameraConfig, data=camera_yaml)
-    return build_reference_model(name, camera=camera)
+    return build_reference_model(name, camera=camera, equalise_brightness=equalise)
 
 
 def _AcquireModel(scenario: Scenario, X_WC_believed: RigidTransform,
@@ -273,7 +273,8 @@ def _AcquireModel(scenario: Scenario, X_WC_believed: RigidTransform,
         scenario.object.name, views=len(views), X_WC_believed=believed,
         X_WC_true=views, camera_config=camera, X_WB=X_WB,
         depth_noise=scenario.sensor_noise.depth,
-        colour_noise=scenario.sensor_noise.colour, seed=scenario.random_seed)
+        colour_noise=scenario.sensor_noise.colour, seed=scenario.random_seed,
+        config=source.acquisition)
     if source.database:
         with ModelDatabase(source.database, flag="c") as database:
             database.add(model, replace=True)
@@ -293,7 +294,8 @@ def LoadVisionModel(scenario: Scenario, X_WC_believed: RigidTransform,
         return _AcquireModel(scenario, X_WC_believed, more_X_WC_believed or {})
     if source.source == "reference_views":
         camera = scenario.cameras[scenario.vision.camera]
-        return _reference_model(name, yaml_dump_typed(camera))
+        return _reference_model(name, yaml_dump_typed(camera),
+                                scenario.vision.recognition.equalise_brightness)
     with ModelDatabase(source.database, flag="r") as database:
         models = [m for m in database.load_all() if m.name == name]
     if not models:

@@ -83,7 +83,7 @@ from scipy.spatial import cKDTree
 from fusion_systems.model_store.record import ObjectModel
 from fusion_systems.vision.camera import CameraIntrinsics, depth_to_points
 from fusion_systems.vision.config import AcquisitionConfig
-from fusion_systems.vision.features import extract_sift
+from fusion_systems.vision.features import detect_features, extract_sift
 from fusion_systems.vision.geometry import (fit_plane, icp_point_to_plane,
                                             voxel_downsample)
 
@@ -585,8 +585,14 @@ def _keypoints(view: _Segmented, X_WO: RigidTransform,
     """SIFT keypoints inside the eroded silhouette, lifted to O with the
     inpainted depth and the view's (registered) camera pose."""
     kernel = np.ones((2 * config.keypoint_erosion_px + 1,) * 2, np.uint8)
-    keypoints_px, descriptors = extract_sift(
-        view.rgb, cv2.erode(view.mask.astype(np.uint8), kernel))
+    mask = cv2.erode(view.mask.astype(np.uint8), kernel)
+    if config.upsample_below > 0:
+        keypoints_px, descriptors = detect_features(
+            view.rgb, mask, upsample_below=config.upsample_below,
+            equalise=config.equalise_brightness)
+    else:
+        keypoints_px, descriptors = extract_sift(
+            view.rgb, mask, equalise=config.equalise_brightness)
     cols = np.rint(keypoints_px[:, 0]).astype(int)
     rows = np.rint(keypoints_px[:, 1]).astype(int)
     z = view.depth_in_mask[rows, cols] if len(rows) else np.zeros(0)
@@ -709,6 +715,7 @@ def _metadata(X_WO, view_reports, views, config, points_O, first, extra):
         "X_CO": [r.X_CO.GetAsMatrix4().tolist() for r in view_reports],
         "intrinsics": [dataclasses.asdict(v.intrinsics) for v in views],
         "voxel_size_m": config.voxel_size_m,
+        "sift_equalised": config.equalise_brightness,
         "table_plane_W": [*first.n_W.tolist(), first.d],
         "extent_m": (points_O.max(axis=0) - points_O.min(axis=0)).tolist(),
     }

@@ -213,6 +213,11 @@ class RecognitionOptions:
     # tests/test_recognition.py), beside a covariance that says only the
     # features saw it (README, "The turn the depth cannot see").
     icp_keeps_feature_turn: bool = False
+    # SIFT on the brightness-equalised image (``features.equalise_brightness``:
+    # the region's mean to mid-grey, then CLAHE), for images lit otherwise
+    # than the model's; only models acquired so can be matched. Off: the
+    # raw grey image, as the paper.
+    equalise_brightness: bool = False
     # The geometric recogniser's tuning.
     fpfh: FpfhOptions = dataclasses.field(default_factory=FpfhOptions)
     # Seed of the RANSACs (the table plane's and the features').
@@ -300,6 +305,15 @@ class AcquisitionConfig:
     carve_tolerance_m: float | None = None
     # SIFT keypoints are taken this far inside the silhouette.
     keypoint_erosion_px: int = 2
+    # SIFT on the brightness-equalised image (``features.equalise_brightness``);
+    # recognition must use the same (``RecognitionOptions.equalise_brightness``).
+    equalise_brightness: bool = False
+    # SIFT on the crop around the silhouette, enlarged 2x when its longer
+    # side is below this many pixels, as recognition computes its features
+    # (``features.detect_features``, ``RecognitionOptions.upsample_below``:
+    # 200); 0: on the full image unenlarged (the can's one-view model: 38
+    # keypoints, against 84 so).
+    upsample_below: int = 0
     # Multi-view: correspondence distance of the view-to-view ICP.
     registration_threshold_m: float = 0.01
     # Multi-view: a view's ICP correction is kept only below these (a larger
@@ -337,7 +351,7 @@ class AcquisitionConfig:
                   "max_height_m", "depth_agreement_m", "plane_iterations",
                   "registration_threshold_m")
         _non_negative(self, "depth_sigma_coefficient", "unseen_sigma_m",
-                      "normal_sigma_deg")
+                      "normal_sigma_deg", "upsample_below")
         if self.seed_px is not None and len(self.seed_px) != 2:
             raise ValueError("AcquisitionConfig.seed_px must be [u, v] or "
                              f"None, got {self.seed_px!r}")

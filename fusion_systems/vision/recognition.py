@@ -5,7 +5,8 @@
 0. region of interest: the table, the dominant plane of the depth image
    (seeded RANSAC, ``geometry.fit_plane``), is cut away so that SIFT runs only on what
    stands on it (the checkerboard lies on it and is ignored), on the crop
-   around that region, enlarged 2x when it is small (``detect_features``);
+   around that region, enlarged 2x when it is small
+   (``features.detect_features``);
 1. SIFT features (``features.extract_sift``) matched against every stored
    model with Lowe's ratio test; the second neighbour of the test is the
    nearest one that belongs to another 3D point of the model, because a
@@ -64,7 +65,7 @@ from fusion_systems.pose_fitting.prior import without_turn
 from fusion_systems.pose_fitting.symmetry import revolution_twist
 from fusion_systems.vision.camera import CameraIntrinsics, backproject, depth_to_points
 from fusion_systems.vision.config import RecognitionOptions
-from fusion_systems.vision.features import extract_sift
+from fusion_systems.vision.features import detect_features
 from fusion_systems.vision.geometry import (fit_plane, icp_point_to_plane,
                                             ransac_rigid, voxel_downsample)
 from fusion_systems.vision.uncertainty import (feature_information,
@@ -164,37 +165,6 @@ def table_free_mask(depth: np.ndarray, intrinsics: CameraIntrinsics, *,
     with np.errstate(invalid="ignore"):
         height = np.where(valid, z, 0.0) * (rays @ n) + d
     return valid & (height > above_plane)
-
-
-def detect_features(rgb: np.ndarray, mask: np.ndarray, *,
-                    upsample_below: int = 200, margin: int = 8
-                    ) -> tuple[np.ndarray, np.ndarray]:
-    """SIFT features inside ``mask``, computed on the crop around it.
-
-    A crop smaller than ``upsample_below`` pixels on its longer side is
-    enlarged 2x first: a small object (the tuna can is about 90 x 70 pixels)
-    then gives several times more features.
-
-    Returns:
-        ``(keypoints_px, descriptors)`` in full-image pixel coordinates.
-    """
-    rows, cols = np.nonzero(mask)
-    if len(rows) == 0:
-        return np.zeros((0, 2), np.float32), np.zeros((0, 128), np.float32)
-    top, left = max(rows.min() - margin, 0), max(cols.min() - margin, 0)
-    bottom, right = rows.max() + margin + 1, cols.max() + margin + 1
-    crop = np.ascontiguousarray(rgb[top:bottom, left:right, :3])
-    crop_mask = (np.asarray(mask[top:bottom, left:right]) != 0).astype(np.uint8)
-    scale = 2 if max(crop.shape[:2]) < upsample_below else 1
-    if scale > 1:
-        crop = cv2.resize(crop, None, fx=scale, fy=scale,
-                          interpolation=cv2.INTER_LINEAR)
-        crop_mask = cv2.resize(crop_mask, None, fx=scale, fy=scale,
-                               interpolation=cv2.INTER_NEAREST)
-    uv, descriptors = extract_sift(crop, crop_mask)
-    # Pixel centres: x_crop = (x_scaled + 0.5) / scale - 0.5.
-    uv = (uv + 0.5) / scale - 0.5 + np.array([left, top], np.float32)
-    return uv.astype(np.float32), descriptors
 
 
 class _ModelIndex:
@@ -384,7 +354,8 @@ def _lifted_features(rgb, depth, mask, intrinsics, options):
     """SIFT descriptors in the mask and their keypoints lifted to 3D in C
     (those with a depth)."""
     uv, descriptors = detect_features(rgb, mask,
-                                      upsample_below=options.upsample_below)
+                                      upsample_below=options.upsample_below,
+                                      equalise=options.equalise_brightness)
     p_CK = backproject(depth, intrinsics, uv)
     lifted = np.isfinite(p_CK).all(axis=1)
     return descriptors[lifted], p_CK[lifted]
@@ -449,10 +420,21 @@ def recognise(rgb: np.ndarray, depth: np.ndarray, intrinsics: CameraIntrinsics,
         The ``RecognitionResult``; on failure its ``status`` says why.
 
     Raises:
-        ValueError: malformed images, or an empty or repeated model list.
+        ValueError: malformed images, an empty or repeated model list, or a
+            model whose features were not extracted as
+            ``options.equalise_brightness`` says.
     """
     options, rgb, depth, mask, times = _prepared(rgb, depth, intrinsics,
                                                  models, options)
+    for model in models:
+        equalised = bool(model.metadata.get("sift_equalised", False))
+        if equalised != options.equalise_brightness:
+            raise ValueError(
+                f"model {model.name!r} holds SIFT features of the "
+                f"{'equalised' if equalised else 'raw'} image, but "
+                f"recognition.equalise_brightness is "
+                f"{options.equalise_brightness}: acquire the model with "
+                f"the same setting")
     if not mask.any():
         return RecognitionResult(status="no depth", times_s=times)
 

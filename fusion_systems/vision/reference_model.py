@@ -4,7 +4,7 @@ The database's models normally come from single-view acquisition
 (``fusion_systems.vision.acquisition``); in simulation the exact surface is
 known, so a reference model takes its points from the catalogue
 (``object_surface_points``) and its SIFT keypoints
-(``recognition.detect_features``: ``extract_sift`` on the object's crop, as
+(``features.detect_features``: ``extract_sift`` on the object's crop, as
 recognition computes them) from a few rendered views of the object standing on the table at known poses, turned about its
 vertical axis so that every side is seen (the can may face the camera with
 any side).  Each keypoint inside the object's label mask is lifted with the
@@ -26,7 +26,7 @@ from scipy.spatial import cKDTree
 from fusion_systems.model_store.record import ObjectModel
 from fusion_systems.objects import OBJECT_NAMES, object_surface_points
 from fusion_systems.vision.camera import backproject
-from fusion_systems.vision.recognition import detect_features
+from fusion_systems.vision.features import detect_features
 from fusion_systems.vision.scene import render_scene
 
 # Where the reference views put the object (its usual place on the table).
@@ -37,7 +37,8 @@ SURFACE_TOLERANCE = 0.004
 
 def build_reference_model(name: str, *, n_views: int = 24,
                           camera: CameraConfig | None = None,
-                          n_points: int = 20000, seed: int = 0) -> ObjectModel:
+                          n_points: int = 20000, seed: int = 0,
+                          equalise_brightness: bool = False) -> ObjectModel:
     """An ``ObjectModel`` of a catalogue object from rendered reference views.
 
     Args:
@@ -49,6 +50,8 @@ def build_reference_model(name: str, *, n_views: int = 24,
         camera: the camera; ``kinect_camera_config()`` if None.
         n_points: surface points of the model.
         seed: seed of the surface sampling.
+        equalise_brightness: SIFT on the brightness-equalised crops (for
+            recognition with ``RecognitionOptions.equalise_brightness``).
 
     Returns:
         The model, in the object frame O.  ``colour_view`` is the views'
@@ -72,7 +75,7 @@ def build_reference_model(name: str, *, n_views: int = 24,
         # Eroded so that no descriptor straddles the silhouette.
         mask = cv2.erode(view.mask_of(name).astype(np.uint8),
                          np.ones((5, 5), np.uint8))
-        uv, desc = detect_features(view.rgb, mask)
+        uv, desc = detect_features(view.rgb, mask, equalise=equalise_brightness)
         p_CK = backproject(view.depth, view.intrinsics, uv)
         p_OK = (view.X_WC.inverse() @ X_WO).inverse().multiply(
             np.nan_to_num(p_CK).T).T
@@ -102,4 +105,5 @@ def build_reference_model(name: str, *, n_views: int = 24,
         created=datetime.datetime.now(datetime.timezone.utc).isoformat(),
         metadata={"source": "reference_views", "views": poses,
                   "keypoint_view": views,
+                  "sift_equalised": equalise_brightness,
                   "X_BO": np.eye(4).tolist()})
