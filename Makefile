@@ -76,8 +76,17 @@ TURN_TRACKING := revolution_turn_from_recognitions: true, tracker: {keep_recogni
 # README, "The palm pose the estimate rides on").
 LATEST_PALM := latest_palm_pose: true
 ARM_ENCODERS := joint_encoders: {arm_position_noise_std: 0.0001, arm_position_resolution: 0.0}
+# SIFT on brightness-equalised images, and the model's keypoints on the
+# enlarged crop as recognition's (README, Benchmarks, Vision: "SIFT settings").
+EQUALISED := {equalise_brightness: true}
+SIFT_SETTINGS := vision: {recognition: $(EQUALISED), model: {acquisition: {equalise_brightness: true, upsample_below: 200}}}
+TURN_FEATURES_ICP_SIFT := vision: {recognition: {revolution_turn_from_features: true, icp_keeps_feature_turn: true, equalise_brightness: true}, model: {acquisition: {equalise_brightness: true, upsample_below: 200}}}
+
 results: setup
 	$(RUN) --out $(RESULTS)/default
+	$(RUN) --scenario_text '{vision: {recognition: $(EQUALISED), model: {acquisition: $(EQUALISED)}}}' --out $(RESULTS)/default_equalised
+	$(RUN) --scenario_text '{vision: {model: {acquisition: {upsample_below: 200}}}}' --out $(RESULTS)/default_upsampled
+	$(RUN) --scenario_text '{$(SIFT_SETTINGS)}' --out $(RESULTS)/default_sift_settings
 	$(RUN) --scenario_name Ideal --out $(RESULTS)/ideal
 	$(RUN) --scenario_name ArmCalibrated --out $(RESULTS)/arm_calibrated
 	$(RUN) --scenario_name Push --scenario_text '{arm_calibration: {enabled: true}}' --out $(RESULTS)/push_arm_calibrated
@@ -120,7 +129,8 @@ results: setup
 	  $(RUN) --scenario_name $$1 --scenario_text '{arm_calibration: {enabled: true}, tracking: {$(INITIATION), $(FULL_WINDOW), revolution_turn_from_recognitions: true}}' --out $(RESULTS)/$$2_arm_calibrated_initiation_full_window_revolution; \
 	  $(RUN) --scenario_name $$1 --scenario_text '{arm_calibration: {enabled: true}, tracking: {$(INITIATION), $(FULL_WINDOW), revolution_turn_from_recognitions: true}, $(TURN_FEATURES)}' --out $(RESULTS)/$$2_arm_calibrated_initiation_full_window_revolution_features; \
 	  $(RUN) --scenario_name $$1 --scenario_text '{arm_calibration: {enabled: true}, tracking: {$(INITIATION), $(FULL_WINDOW), revolution_turn_from_recognitions: true}, $(TURN_FEATURES_ICP)}' --out $(RESULTS)/$$2_arm_calibrated_initiation_full_window_revolution_features_icp; \
-	  $(RUN) --scenario_name $$1 --scenario_text '{arm_calibration: {enabled: true}, tracking: {$(INITIATION), $(FULL_WINDOW), $(TURN_TRACKING)}, $(TURN_FEATURES_ICP)}' --out $(RESULTS)/$$2_arm_calibrated_initiation_full_window_revolution_features_icp_tracks; done
+	  $(RUN) --scenario_name $$1 --scenario_text '{arm_calibration: {enabled: true}, tracking: {$(INITIATION), $(FULL_WINDOW), $(TURN_TRACKING)}, $(TURN_FEATURES_ICP)}' --out $(RESULTS)/$$2_arm_calibrated_initiation_full_window_revolution_features_icp_tracks; \
+	  $(RUN) --scenario_name $$1 --scenario_text '{arm_calibration: {enabled: true}, tracking: {$(INITIATION), $(FULL_WINDOW), $(TURN_TRACKING)}, $(TURN_FEATURES_ICP_SIFT)}' --out $(RESULTS)/$$2_arm_calibrated_initiation_full_window_revolution_features_icp_tracks_sift_settings; done
 	for run in "Push 1 push_seed1" "Push 2 push_seed2" "Slip 1 slip_seed1"; do set -- $$run; \
 	  $(RUN) --scenario_name $$1 --scenario_text "{random_seed: $$2, arm_calibration: {enabled: true}, tracking: {$(INITIATION), $(FULL_WINDOW)}}" --out $(RESULTS)/$$3_arm_calibrated_initiation_full_window; \
 	  $(RUN) --scenario_name $$1 --scenario_text "{random_seed: $$2, arm_calibration: {enabled: true}, tracking: {$(INITIATION), $(FULL_WINDOW), $(TURN_TRACKING)}, $(TURN_FEATURES_ICP)}" --out $(RESULTS)/$$3_arm_calibrated_initiation_full_window_revolution_features_icp_tracks; done
@@ -183,6 +193,10 @@ results: setup
 	DRAKE_ALLOW_NETWORK=meshcat $(PY) benchmarks/rectifier.py --objects can --trials 200 --fusion-trials 25 --cases paper_sim,scanned_5_contacts,scanned_3_contacts,large_error --solvers paper,fast,fast_prior,scipy_lm --json $(RESULTS)/rectifier.json
 	DRAKE_ALLOW_NETWORK=meshcat $(PY) benchmarks/contact_localisation.py --json $(RESULTS)/contact_localisation.json
 	DRAKE_ALLOW_NETWORK=meshcat $(PY) benchmarks/vision.py --trials 16 --json $(RESULTS)/vision.json
+	DRAKE_ALLOW_NETWORK=meshcat $(PY) benchmarks/vision.py --trials 16 --recognition '$(EQUALISED)' --acquisition '$(EQUALISED)' --json $(RESULTS)/vision_equalised.json
+	DRAKE_ALLOW_NETWORK=meshcat $(PY) benchmarks/vision.py --trials 16 --acquisition '{upsample_below: 200}' --json $(RESULTS)/vision_upsampled.json
+	DRAKE_ALLOW_NETWORK=meshcat $(PY) benchmarks/vision.py --trials 16 --recognition '$(EQUALISED)' --acquisition '{equalise_brightness: true, upsample_below: 200}' --json $(RESULTS)/vision_equalised_upsampled.json
+	DRAKE_ALLOW_NETWORK=meshcat $(PY) benchmarks/vision.py --trials 16 --recognition '$(EQUALISED)' --acquisition '{equalise_brightness: true, upsample_below: 200}' --target-only --json $(RESULTS)/vision_target_only.json
 	DRAKE_ALLOW_NETWORK=meshcat $(PY) benchmarks/self_filter.py --scenario_name Push --json $(RESULTS)/self_filter.json
 	DRAKE_ALLOW_NETWORK=meshcat $(PY) benchmarks/tracking_profile.py --scenario_name Push --json $(RESULTS)/tracking_profile.json --out $(RESULTS)/profile_push
 	$(PY) benchmarks/touched_surface.py --json $(RESULTS)/touched_surface.json

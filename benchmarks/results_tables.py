@@ -416,6 +416,44 @@ def vision_table(results: Path) -> None:
                       record["acquisition_chamfer_mm"].items()) + "\n")
 
 
+# benchmarks/vision.py's runs with other SIFT settings (Makefile): the JSON
+# beside vision.json and what it changed.
+VISION_VARIANTS = (
+    ("vision.json", "as the paper"),
+    ("vision_equalised.json", "brightness equalised"),
+    ("vision_upsampled.json", "models' keypoints enlarged"),
+    ("vision_equalised_upsampled.json", "both"),
+    ("vision_target_only.json", "both, the target's model only"),
+)
+
+
+def vision_variants_table(results: Path) -> None:
+    """README's table of what the SIFT settings change, per condition:
+    recognition of SIFT and of combined (and combined's median error)
+    under each of VISION_VARIANTS' runs."""
+    records = [(label, json.loads((results / name).read_text()))
+               for name, label in VISION_VARIANTS if (results / name).is_file()]
+    if len(records) < 2:
+        return
+    rows = []
+    for condition in records[0][1]["conditions"]:
+        cells = []
+        for _, record in records:
+            methods = record["conditions"].get(condition, {}).get("methods")
+            if methods is None:
+                cells.append("– | –")
+                continue
+            S, C = methods["sift"], methods["combined"]
+            cells.append(f"{S['recognition_rate']:.0%} | {C['recognition_rate']:.0%}"
+                         f" ({_cell(C['median_translation_error_mm'], 1)} mm, "
+                         f"{_cell(C['median_rotation_error_deg'], 1)}°)")
+        rows.append(f"| {condition} | " + " | ".join(cells) + " |")
+    columns = ["condition"]
+    for label, _ in records:
+        columns += [f"sift, {label}", f"combined, {label}"]
+    _print_table(columns, rows)
+
+
 def placement_table(results: Path) -> None:
     """README's table of where the tracking runs set the object down,
     planned from the estimate latched when transport began / from the one
@@ -603,6 +641,7 @@ def main(argv=None) -> int:
     held_error_table(args.results)
     placement_table(args.results)
     vision_table(args.results)
+    vision_variants_table(args.results)
     reality_gap_table(args.results)
     sweep_table(args.results)
     per_object_table(args.results)

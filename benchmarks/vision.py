@@ -50,7 +50,10 @@ take YAML overrides of ``RecognitionOptions`` and ``AcquisitionConfig``
 brightness-equalised images, ``features.equalise_brightness``; or
 ``{upsample_below: 200}`` in ``--acquisition``: the models' keypoints on
 the enlarged crop, as recognition's); the reference views follow
-``--recognition``'s ``equalise_brightness``.
+``--recognition``'s ``equalise_brightness``. ``--target-only`` searches
+each image for the target's model alone, as the station does (its task
+names the object it grasps), not the whole database: a result is then the
+target or wrong.
 
 Scoring (simulator truth, through the true camera pose for the decisions):
 a result is *on* an object when the centre of the object's true mesh,
@@ -76,7 +79,8 @@ median visible fraction of the target.
 Usage:
     python benchmarks/vision.py [--trials N] [--seed S] [--objects A,B]
         [--conditions C1,C2] [--acquisition-views K] [--reference-views K]
-        [--recognition YAML] [--acquisition YAML] [--tiny] [--json PATH]
+        [--recognition YAML] [--acquisition YAML] [--target-only] [--tiny]
+        [--json PATH]
 """
 
 from __future__ import annotations
@@ -311,6 +315,10 @@ def main(argv=None) -> dict:
                         "is --seed)")
     parser.add_argument("--acquisition", default="{}",
                         help="YAML overrides of the models' AcquisitionConfig")
+    parser.add_argument("--target-only", action="store_true",
+                        help="search each image for the target's model only "
+                        "(the station's task names its object) instead of "
+                        "the whole database")
     parser.add_argument("--tiny", action="store_true",
                         help="1 trial per condition, the can only, 2 "
                         "acquisition and 4 reference views, for tests")
@@ -375,7 +383,6 @@ def main(argv=None) -> dict:
     for ci, c in enumerate(conditions):
         condition = CONDITIONS[c]
         database = models[model_key(condition)]
-        model_list = list(database.values())
         X_BO = {n: RigidTransform(np.array(m.metadata["X_BO"])) for n, m in database.items()}
         X_WC = camera.believed[condition.miscalibrated]
         for trial in range(args.trials):
@@ -396,7 +403,9 @@ def main(argv=None) -> dict:
             runs = {}
             for method, recogniser in (("sift", recognise), ("fpfh", recognise_geometric)):
                 t = time.perf_counter()
-                result = recogniser(rgb, depth, view.intrinsics, model_list,
+                models_searched = ([database[name]] if args.target_only
+                                   else list(database.values()))
+                result = recogniser(rgb, depth, view.intrinsics, models_searched,
                                     X_WC=X_WC, options=options)
                 runs[method] = (result, 1e3 * (time.perf_counter() - t))
             runs["combined"] = combined(runs["sift"], runs["fpfh"])
@@ -430,6 +439,7 @@ def main(argv=None) -> dict:
         "reference_views": args.reference_views,
         "recognition_options": yaml.safe_load(yaml_dump_typed(options)),
         "acquisition_options": yaml.safe_load(yaml_dump_typed(acquisition)),
+        "target_only": args.target_only,
         "injected_calibration_error": {"translation_mm": 1e3 * MISCALIBRATION[0],
                                        "rotation_deg": float(np.degrees(MISCALIBRATION[1]))},
         "oracle": {"all_oracle_reference_views": "reference views of the exact mesh"},

@@ -221,3 +221,25 @@ def test_held_error_table_has_a_row_per_run(tmp_path, capsys):
     assert _printed_rows(capsys, "| push") == [
         "| push | 1.50 / 2.25 | 1.50 / 2.25 | - | 1.50 / 2.25 | "
         "1.50 / 2.25 | 41 |"]
+
+
+def test_vision_variants_table_puts_each_setting_of_a_condition_on_one_row(
+        tmp_path, capsys):
+    tables = load_module(PROJECT_ROOT / "benchmarks" / "results_tables.py",
+                         "results_tables")
+
+    def method(rate, t_mm, r_deg):
+        return {"recognition_rate": rate, "median_translation_error_mm": t_mm,
+                "median_rotation_error_deg": r_deg}
+
+    for name, sift in (("vision.json", 0.0), ("vision_equalised.json", 0.4375)):
+        (tmp_path / name).write_text(json.dumps({"conditions": {"lit": {
+            "trials": 16, "methods": {"sift": method(sift, None, None),
+                                      "combined": method(0.5, 2.06, 23.46)}}}}))
+    tables.vision_variants_table(tmp_path)
+    assert _printed_rows(capsys, "| lit") == [
+        "| lit | 0% | 50% (2.1 mm, 23.5°) | 44% | 50% (2.1 mm, 23.5°) |"]
+    # One run alone is no comparison.
+    (tmp_path / "vision_equalised.json").unlink()
+    tables.vision_variants_table(tmp_path)
+    assert capsys.readouterr().out == ""

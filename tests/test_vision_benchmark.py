@@ -53,3 +53,20 @@ def test_tiny_benchmark_writes_the_schema(tmp_path, capsys):
             if line.startswith("| ") and not line.startswith("| condition")]
     assert len(rows) == 3 * len(benchmark.CONDITIONS)
     assert rows[0].startswith("| upright | 1 | sift |")
+
+
+def test_target_only_never_answers_with_a_distractor():
+    """Searching for the target's model alone (the station's case), a
+    cluttered frame's result is the target or wrong, never a distractor,
+    where the whole database's search answers with distractors."""
+    benchmark = load_module(PROJECT_ROOT / "benchmarks" / "vision.py", "vision_benchmark")
+    distractor_rates = {}
+    for flags in ([], ["--target-only"]):
+        summary = benchmark.main(["--conditions", "cluttered", "--trials", "4",
+                                  *flags])
+        assert summary["target_only"] is bool(flags)
+        distractor_rates[bool(flags)] = [
+            D["on_distractor_rate"]
+            for D in summary["details"]["cluttered"]["methods"].values()]
+    assert max(distractor_rates[False]) > 0.0
+    assert max(distractor_rates[True]) == 0.0
