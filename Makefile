@@ -43,7 +43,7 @@ test: setup
 	DRAKE_ALLOW_NETWORK=meshcat $(PY) -m pytest -q -ra -n auto --maxprocesses 4 --dist worksteal
 
 # Every number and figure README.md quotes, from the JSON these write (about
-# twenty-five hours on 2 cores: the three 50-trial can sweeps and the 25-trial
+# twenty-six hours on 2 cores: the three 50-trial can sweeps and the 25-trial
 # sweeps over the objects, plain, with the probe, with one model error in
 # the fit, with each sample's own, with the model's normal error and with
 # both, about one to two hours each, and the 6-trial sweep with the arm calibrated).
@@ -178,6 +178,8 @@ results: setup
 	$(RUN) --scenario_name DefaultTwoCameras --scenario_text '{random_seed: 1}' --out $(RESULTS)/two_cameras_1
 	DRAKE_ALLOW_NETWORK=meshcat $(PY) benchmarks/reality_gap.py --trials 1 --objects can --json $(RESULTS)/reality_gap.json --plot $(RESULTS)/reality_gap.png
 	DRAKE_ALLOW_NETWORK=meshcat $(VENV)/bin/fusion-sim sweep --objects can --trials 50 --out $(RESULTS)/sweep
+	DRAKE_ALLOW_NETWORK=meshcat $(VENV)/bin/fusion-sim sweep --objects can --trials 8 --out $(RESULTS)/sweep8
+	DRAKE_ALLOW_NETWORK=meshcat $(VENV)/bin/fusion-sim sweep --objects can --trials 8 --scenario_text '{$(SIFT_SETTINGS)}' --out $(RESULTS)/sweep8_sift_settings
 	DRAKE_ALLOW_NETWORK=meshcat $(VENV)/bin/fusion-sim sweep --trials 25 --out $(RESULTS)/sweep_objects
 	DRAKE_ALLOW_NETWORK=meshcat $(VENV)/bin/fusion-sim sweep --trials 25 --scenario_text '{controller: {probe_finger: middle}, simulation_duration: 25.0}' --out $(RESULTS)/sweep_objects_probe
 	DRAKE_ALLOW_NETWORK=meshcat $(VENV)/bin/fusion-sim sweep --trials 25 --scenario_text '{rectifier: {options: {model_sigma: 0.0008}}}' --out $(RESULTS)/sweep_objects_model_sigma

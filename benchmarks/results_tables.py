@@ -663,6 +663,8 @@ def main(argv=None) -> int:
     comparison_table(args.results, "sweep_revolution",
                      "The can's axial turn left to vision "
                      "(revolution_turn_from_prior off / on)", "sweep")
+    comparison_table(args.results, "sweep8_sift_settings",
+                     "The SIFT settings (off / on)", "sweep8")
     comparison_table(args.results, "sweep_place_from_latest",
                      "Placing from the latest estimate "
                      "(place_from_latest off / on)", "sweep")
