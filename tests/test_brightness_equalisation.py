@@ -13,6 +13,20 @@ from fusion_systems.vision.features import equalise_brightness, extract_sift
 from fusion_systems.vision.recognition import RecognitionOptions, recognise
 
 
+INTRINSICS = CameraIntrinsics(width=64, height=48, fx=50.0, fy=50.0,
+                              cx=32.0, cy=24.0)
+
+
+def _raw_model() -> ObjectModel:
+    """A model without ``sift_equalised`` in its metadata: raw features."""
+    return ObjectModel(
+        name="raw_model", points_O=np.zeros((1, 3)), normals_O=np.zeros((1, 3)),
+        colour_view=np.zeros((1, 1, 3), np.uint8),
+        keypoints_px=np.zeros((0, 2), np.float32),
+        descriptors=np.zeros((0, 128), np.float32), keypoints_O=np.zeros((0, 3)),
+        created="2026-12-24", metadata={})
+
+
 @pytest.fixture(scope="module")
 def texture():
     """A textured grey scene (seeded), as RGB."""
@@ -60,18 +74,10 @@ def test_bad_inputs_are_named(texture):
 
 
 def test_recognition_refuses_a_model_extracted_otherwise():
-    intrinsics = CameraIntrinsics(width=64, height=48, fx=50.0, fy=50.0,
-                                  cx=32.0, cy=24.0)
     rgb = np.zeros((48, 64, 3), np.uint8)
     depth = np.full((48, 64), 0.6)
-    model = ObjectModel(
-        name="raw_model", points_O=np.zeros((1, 3)), normals_O=np.zeros((1, 3)),
-        colour_view=np.zeros((1, 1, 3), np.uint8),
-        keypoints_px=np.zeros((0, 2), np.float32),
-        descriptors=np.zeros((0, 128), np.float32), keypoints_O=np.zeros((0, 3)),
-        created="2026-12-24", metadata={"sift_equalised": False})
     with pytest.raises(ValueError, match="raw_model.*equalise_brightness"):
-        recognise(rgb, depth, intrinsics, [model], X_WC=RigidTransform(),
+        recognise(rgb, depth, INTRINSICS, [_raw_model()], X_WC=RigidTransform(),
                   options=RecognitionOptions(equalise_brightness=True))
 
 
@@ -91,3 +97,14 @@ def test_a_scenario_that_equalises_acquires_its_model_so():
     model = LoadVisionModel(scenario, X_WC)
     assert model.metadata["sift_equalised"] is True
     assert len(model.descriptors) > 0
+
+
+def test_the_vision_estimator_refuses_such_a_model_when_built():
+    """Before the simulation starts, not at its first frame."""
+    from fusion_systems.systems.vision_estimator import VisionPoseEstimator
+    from fusion_systems.vision.config import VisionPoseEstimatorConfig
+    config = VisionPoseEstimatorConfig(
+        options=RecognitionOptions(equalise_brightness=True))
+    with pytest.raises(ValueError, match="raw_model"):
+        VisionPoseEstimator([_raw_model()], INTRINSICS, RigidTransform(),
+                            config=config)

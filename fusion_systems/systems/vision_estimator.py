@@ -18,7 +18,7 @@ from fusion_systems.vision.config import VisionPoseEstimatorConfig
 from fusion_systems.vision.colour_noise import add_colour_noise
 from fusion_systems.vision.depth_noise import add_depth_noise
 from fusion_systems.vision.geometric_recognition import RECOGNISERS
-from fusion_systems.vision.recognition import RecognitionResult
+from fusion_systems.vision.recognition import RecognitionResult, check_feature_settings
 from fusion_systems.vision.uncertainty import calibration_covariance, fuse_poses
 
 __all__ = ["VisionPoseEstimator", "VisionPoseEstimatorConfig"]
@@ -130,6 +130,9 @@ class VisionPoseEstimator(LeafSystem):
         if not models or not all(isinstance(m, ObjectModel) for m in models):
             raise ValueError("models must be a non-empty sequence of ObjectModel "
                              "or a model database path")
+        if config.options.method != "fpfh":
+            # Here, not at the first frame, so that the simulation never stops.
+            check_feature_settings(models, config.options)
         self._cameras = [_checked_camera(intrinsics, X_WC, "")] + [
             _checked_camera(*camera, f"more_cameras[{k}]")
             for k, camera in enumerate(more_cameras)]

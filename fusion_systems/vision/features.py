@@ -104,7 +104,7 @@ def detect_features(rgb: np.ndarray, mask: np.ndarray, *,
     A crop smaller than ``upsample_below`` pixels on its longer side is
     enlarged 2x first: a small object (the tuna can is about 90 x 70 pixels)
     then gives several times more features. ``equalise``: SIFT on the
-    brightness-equalised crop (``features.equalise_brightness``, its tiles
+    brightness-equalised crop (``equalise_brightness``, its tiles
     as large in the image as without the enlargement).
 
     Returns:

@@ -403,6 +403,23 @@ def _best_model(models, pairs, matches, p_CK, options):
     return best, inliers
 
 
+def check_feature_settings(models: list[ObjectModel],
+                           options: RecognitionOptions) -> None:
+    """Raises ValueError, naming the model, if a model's SIFT features were
+    not extracted as ``options.equalise_brightness`` says (its metadata's
+    ``"sift_equalised"``; absent: raw): matched against each other, the two
+    kinds of descriptor agree by chance only."""
+    for model in models:
+        equalised = bool(model.metadata.get("sift_equalised", False))
+        if equalised != options.equalise_brightness:
+            raise ValueError(
+                f"model {model.name!r} holds SIFT features of the "
+                f"{'equalised' if equalised else 'raw'} image, but "
+                f"recognition.equalise_brightness is "
+                f"{options.equalise_brightness}: acquire the model with "
+                f"the same setting")
+
+
 def recognise(rgb: np.ndarray, depth: np.ndarray, intrinsics: CameraIntrinsics,
               models: list[ObjectModel], *, X_WC: RigidTransform,
               options: RecognitionOptions | None = None) -> RecognitionResult:
@@ -426,15 +443,7 @@ def recognise(rgb: np.ndarray, depth: np.ndarray, intrinsics: CameraIntrinsics,
     """
     options, rgb, depth, mask, times = _prepared(rgb, depth, intrinsics,
                                                  models, options)
-    for model in models:
-        equalised = bool(model.metadata.get("sift_equalised", False))
-        if equalised != options.equalise_brightness:
-            raise ValueError(
-                f"model {model.name!r} holds SIFT features of the "
-                f"{'equalised' if equalised else 'raw'} image, but "
-                f"recognition.equalise_brightness is "
-                f"{options.equalise_brightness}: acquire the model with "
-                f"the same setting")
+    check_feature_settings(models, options)
     if not mask.any():
         return RecognitionResult(status="no depth", times_s=times)
 
