@@ -81,12 +81,17 @@ ARM_ENCODERS := joint_encoders: {arm_position_noise_std: 0.0001, arm_position_re
 EQUALISED := {equalise_brightness: true}
 SIFT_SETTINGS := vision: {recognition: $(EQUALISED), model: {acquisition: {equalise_brightness: true, upsample_below: 200}}}
 TURN_FEATURES_ICP_SIFT := vision: {recognition: {revolution_turn_from_features: true, icp_keeps_feature_turn: true, equalise_brightness: true}, model: {acquisition: {equalise_brightness: true, upsample_below: 200}}}
+TURN_FEATURES_ICP_UPSAMPLED := vision: {recognition: {revolution_turn_from_features: true, icp_keeps_feature_turn: true}, model: {acquisition: {upsample_below: 200}}}
+TURN_FEATURES_ICP_EQUALISED := vision: {recognition: {revolution_turn_from_features: true, icp_keeps_feature_turn: true, equalise_brightness: true}, model: {acquisition: $(EQUALISED)}}
 
 results: setup
 	$(RUN) --out $(RESULTS)/default
 	$(RUN) --scenario_text '{vision: {recognition: $(EQUALISED), model: {acquisition: $(EQUALISED)}}}' --out $(RESULTS)/default_equalised
 	$(RUN) --scenario_text '{vision: {model: {acquisition: {upsample_below: 200}}}}' --out $(RESULTS)/default_upsampled
 	$(RUN) --scenario_text '{$(SIFT_SETTINGS)}' --out $(RESULTS)/default_sift_settings
+	for setting in UPSAMPLED EQUALISED; do \
+	  case $$setting in UPSAMPLED) text='$(TURN_FEATURES_ICP_UPSAMPLED)'; out=upsampled;; *) text='$(TURN_FEATURES_ICP_EQUALISED)'; out=equalised;; esac; \
+	  $(RUN) --scenario_name Push --scenario_text "{arm_calibration: {enabled: true}, tracking: {$(INITIATION), $(FULL_WINDOW), $(TURN_TRACKING)}, $$text}" --out $(RESULTS)/push_arm_calibrated_initiation_full_window_revolution_features_icp_tracks_$$out; done
 	$(RUN) --scenario_name Ideal --out $(RESULTS)/ideal
 	$(RUN) --scenario_name ArmCalibrated --out $(RESULTS)/arm_calibrated
 	$(RUN) --scenario_name Push --scenario_text '{arm_calibration: {enabled: true}}' --out $(RESULTS)/push_arm_calibrated
