@@ -35,7 +35,6 @@ Usage:
         [--scenario_text YAML] [--until SECONDS] [--json PATH]
 """
 
-
 import numpy as np
 from pydrake.systems.framework import EventStatus
 from scipy.stats import chi2

@@ -37,9 +37,9 @@ depth noise (``vision.depth_noise``) always on; the conditions
 
 Every condition but the multi-view ones and the oracle recognises against
 the models acquired from one view (``vision.simulated_acquisition``: the
-object alone, upright at (0.5, 0, 0), through the believed camera pose, with the depth noise and,
-in the conditions whose images have it, the colour noise: one camera takes
-both) of every object of ``--objects``.
+object alone, upright at (0.5, 0, 0), through the believed camera pose,
+with the depth noise and, in the conditions whose images have it, the
+colour noise: one camera takes both) of every object of ``--objects``.
 
 Methods, on the same images: ``sift`` (``recognition.recognise``), ``fpfh``
 (``geometric_recognition.recognise_geometric``: FPFH + seeded RANSAC + ICP
@@ -102,6 +102,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 from pydrake.common.yaml import yaml_dump_typed, yaml_load_typed  # noqa: E402
 from pydrake.math import RigidTransform  # noqa: E402
 
+from fusion_systems.cli.arguments import check_json_path  # noqa: E402
 from fusion_systems.metrics import transform_error  # noqa: E402
 from fusion_systems.objects import (OBJECT_NAMES, object_mesh,  # noqa: E402
                                     object_surface_points)
@@ -324,6 +325,7 @@ def main(argv=None) -> dict:
                         "acquisition and 4 reference views, for tests")
     parser.add_argument("--json", type=Path, help="write the results here")
     args = parser.parse_args(argv)
+    check_json_path(parser, args.json)
     names = args.objects.split(",")
     if args.tiny:
         names, args.trials = ["can"], 1

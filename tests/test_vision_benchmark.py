@@ -5,6 +5,8 @@ numbers; the miscalibrated condition is a run of its own."""
 import json
 import math
 
+import pytest
+
 from conftest import load_module
 from fusion_systems.paths import PROJECT_ROOT
 
@@ -70,3 +72,14 @@ def test_target_only_never_answers_with_a_distractor():
             for D in summary["details"]["cluttered"]["methods"].values()]
     assert max(distractor_rates[False]) > 0.0
     assert max(distractor_rates[True]) == 0.0
+
+
+def test_bad_arguments_are_named_before_any_work(tmp_path, capsys):
+    benchmark = load_module(PROJECT_ROOT / "benchmarks" / "vision.py", "vision_benchmark")
+    for argv, named in (
+            (["--json", str(tmp_path / "missing" / "vision.json")], "--json"),
+            (["--recognition", "{equalise_brightnes: true}"], "equalise_brightnes"),
+            (["--recognition", "{equalise_brightness: true}"], "equalise_brightness")):
+        with pytest.raises(SystemExit):
+            benchmark.main(argv)
+        assert named in capsys.readouterr().err
