@@ -32,12 +32,19 @@ depth noise (``vision.depth_noise``) always on; the conditions
   ``--acquisition-views`` views; ``upright_multi_view`` and
   ``lit_differently_multi_view``: those conditions against them (what a
   model of every side buys, with and without the other lights);
+- ``lying_down_resting_poses`` and ``all_resting_poses``: those conditions
+  against a database holding, per object, a model acquired from
+  ``--acquisition-views`` views in each of its distinct resting poses
+  (``simulated_acquisition.acquire_resting_poses``: an operator puts the
+  object down on each side in turn), so that recognition has seen the
+  faces an upright acquisition hides;
 - ``all_oracle_reference_views``: ``all`` against reference views of the
   exact mesh (24 yaw views; an oracle: the robot has no exact mesh).
 
-Every condition but the multi-view ones and the oracle recognises against
-the models acquired from one view (``vision.simulated_acquisition``: the
-object alone, upright at (0.5, 0, 0), through the believed camera pose,
+Every condition but the multi-view, resting-pose and oracle ones
+recognises against the models acquired from one view
+(``vision.simulated_acquisition``: the object alone, upright at
+(0.5, 0, 0), through the believed camera pose,
 with the depth noise and, in the conditions whose images have it, the
 colour noise: one camera takes both) of every object of ``--objects``.
 
@@ -51,9 +58,9 @@ brightness-equalised images, ``features.equalise_brightness``; or
 ``{upsample_below: 200}`` in ``--acquisition``: the models' keypoints on
 the enlarged crop, as recognition's); the reference views follow
 ``--recognition``'s ``equalise_brightness``. ``--target-only`` searches
-each image for the target's model alone, as the station does (its task
-names the object it grasps), not the whole database: a result is then the
-target or wrong.
+each image for the target's models alone (its one model, or its models
+of every resting pose), as the station does (its task names the object it
+grasps), not the whole database: a result is then the target or wrong.
 
 Scoring (simulator truth, through the true camera pose for the decisions):
 a result is *on* an object when the centre of the object's true mesh,
@@ -68,8 +75,9 @@ symmetry-aware for the plain can (the angle between the axes), the full
 angle for the others. ``median_time_ms``: one call on this machine.
 
 Also written: ``calibration_error_mm`` / ``_deg`` (checkerboard),
-``acquisition_chamfer_mm`` (single-view models vs the true surface) and
-``multi_view_acquisition_chamfer_mm``; under ``details`` per condition and
+``acquisition_chamfer_mm`` (single-view models vs the true surface),
+``multi_view_acquisition_chamfer_mm`` and
+``resting_poses_acquisition_chamfer_mm`` (per model); under ``details`` per condition and
 method the success rate, the share of results on a distractor, the
 median error of the object's centre (blind to a symmetric shape's turn:
 FPFH cannot tell a box's or a can's top from its bottom), the 90th
@@ -120,7 +128,8 @@ from fusion_systems.vision.recognition import recognise  # noqa: E402
 from fusion_systems.vision.reference_model import build_reference_model  # noqa: E402
 from fusion_systems.vision.scene import render_scene  # noqa: E402
 from fusion_systems.vision.simulated_acquisition import (  # noqa: E402
-    DEFAULT_X_WB_ACQUISITION, acquire_object, acquisition_camera_poses)
+    DEFAULT_X_WB_ACQUISITION, acquire_object, acquire_resting_poses,
+    acquisition_camera_poses)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -133,7 +142,8 @@ class Condition:
     clutter: bool = False
     hand: bool = False
     miscalibrated: bool = False
-    models: str = "acquired"  # "acquired", "multi_view", "reference_views"
+    # "acquired", "multi_view", "resting_poses", "reference_views"
+    models: str = "acquired"
 
 
 _ALL = dict(resting="any", lights=True, colour_noise=True, clutter=True, hand=True)
@@ -151,6 +161,8 @@ CONDITIONS = {
     # Last, so that the conditions before draw as they did without them.
     "upright_multi_view": Condition(models="multi_view"),
     "lit_differently_multi_view": Condition(lights=True, models="multi_view"),
+    "lying_down_resting_poses": Condition(resting="lying", models="resting_poses"),
+    "all_resting_poses": Condition(**_ALL, models="resting_poses"),
 }
 METHODS = ("sift", "fpfh", "combined")
 SYMMETRIC = {"can"}
@@ -166,20 +178,24 @@ _PARKED = RigidTransform([-5.0, -5.0, -5.0])
 
 
 def acquired_models(names, views: int, X_WC_true, X_WC_believed, seed: int,
-                    colour_noise, config: AcquisitionConfig | None = None) -> dict:
-    """Per object, its model acquired at (0.5, 0, 0) from ``views`` views
-    (``vision.simulated_acquisition``): the first view's camera pose is the
-    believed one, the others' the truth off by VIEW_ERROR; ``config``: the
-    acquisition's options."""
+                    colour_noise, config: AcquisitionConfig | None = None,
+                    resting: bool = False) -> dict:
+    """Model name -> model: per object, its model acquired at (0.5, 0, 0)
+    from ``views`` views (``vision.simulated_acquisition``), or with
+    ``resting`` one per distinct resting pose there; the first view's
+    camera pose is the believed one, the others' the truth off by
+    VIEW_ERROR; ``config``: the acquisition's options."""
     true = acquisition_camera_poses(X_WC_true, DEFAULT_X_WB_ACQUISITION.translation(),
                                     views)
     believed = [X_WC_believed] + [
         inject_calibration_error(X, *VIEW_ERROR, seed=seed + k)
         for k, X in enumerate(true[1:], start=1)]
-    return {name: acquire_object(name, views=views, X_WC_believed=believed,
-                                 colour_noise=colour_noise, config=config,
-                                 seed=seed)[0]
-            for name in names}
+    common = dict(views=views, X_WC_believed=believed, colour_noise=colour_noise,
+                  config=config, seed=seed)
+    if resting:
+        return {model.name: model for name in names
+                for model, _ in acquire_resting_poses(name, **common)}
+    return {name: acquire_object(name, **common)[0] for name in names}
 
 
 def chamfer_to_truth(name: str, model) -> float:
@@ -232,8 +248,9 @@ def render(scene, candidates, *, renderer_params=None, hand_q=None):
                         renderer_params=renderer_params, hand_q=hand_q)
 
 
-def score(name, result, time_ms, scene, X_BO, X_WC_true, X_WC_believed):
-    """One method's row for one trial (see the module doc)."""
+def score(name, result, time_ms, scene, database, X_WC_true, X_WC_believed):
+    """One method's row for one trial (see the module doc); ``database``:
+    model name -> (object, true X_BO)."""
     row = {"object": name, "success": result.success, "status": result.status,
            "time_ms": time_ms, "recognised": False, "wrong_object": False,
            "on_distractor": False, "translation_mm": np.nan, "rotation_deg": np.nan,
@@ -241,8 +258,8 @@ def score(name, result, time_ms, scene, X_BO, X_WC_true, X_WC_believed):
            "stage_ms": {k: 1e3 * v for k, v in result.times_s.items()}}
     if not result.success:
         return row
-    named = result.model_name
-    X_CB = result.X_CO @ X_BO[named].inverse()
+    named, X_BO = database[result.model_name]
+    X_CB = result.X_CO @ X_BO.inverse()
     truth = dict(scene)
     on = named in truth and np.linalg.norm(
         X_WC_true @ X_CB @ centre_B(named) - truth[named] @ centre_B(named)) < ON_OBJECT_M
@@ -373,7 +390,8 @@ def main(argv=None) -> dict:
             views = 1 if source == "acquired" else args.acquisition_views
             models[source, miscalibrated, noisy] = acquired_models(
                 names, views, camera.true, camera.believed[miscalibrated],
-                args.seed, colour_noise if noisy else None, acquisition)
+                args.seed, colour_noise if noisy else None, acquisition,
+                resting=source == "resting_poses")
     built = ", ".join(s + (" miscalibrated" if m else "") + (" noisy colour" if n else "")
                       for s, m, n in models)
     print(f"models: {time.perf_counter() - start:.1f} s: {built}")
@@ -385,7 +403,8 @@ def main(argv=None) -> dict:
     for ci, c in enumerate(conditions):
         condition = CONDITIONS[c]
         database = models[model_key(condition)]
-        X_BO = {n: RigidTransform(np.array(m.metadata["X_BO"])) for n, m in database.items()}
+        truth_of = {n: (m.metadata["object"], RigidTransform(np.array(m.metadata["X_BO"])))
+                    for n, m in database.items()}
         X_WC = camera.believed[condition.miscalibrated]
         for trial in range(args.trials):
             rng = np.random.default_rng([args.seed, list(CONDITIONS).index(c), trial])
@@ -405,14 +424,15 @@ def main(argv=None) -> dict:
             runs = {}
             for method, recogniser in (("sift", recognise), ("fpfh", recognise_geometric)):
                 t = time.perf_counter()
-                models_searched = ([database[name]] if args.target_only
-                                   else list(database.values()))
+                models_searched = [m for m in database.values()
+                                   if not args.target_only
+                                   or m.metadata["object"] == name]
                 result = recogniser(rgb, depth, view.intrinsics, models_searched,
                                     X_WC=X_WC, options=options)
                 runs[method] = (result, 1e3 * (time.perf_counter() - t))
             runs["combined"] = combined(runs["sift"], runs["fpfh"])
             for method, (result, time_ms) in runs.items():
-                rows[c][method].append(score(name, result, time_ms, scene, X_BO,
+                rows[c][method].append(score(name, result, time_ms, scene, truth_of,
                                              camera.true, X_WC))
         print(f"{c}: done ({args.trials} trials)", flush=True)
 
@@ -429,6 +449,11 @@ def main(argv=None) -> dict:
     if multi_view:
         summary["multi_view_acquisition_chamfer_mm"] = {
             n: chamfer_to_truth(n, m) for n, m in models[multi_view[0]].items()}
+    resting = [k for k in models if k[0] == "resting_poses"]
+    if resting:
+        summary["resting_poses_acquisition_chamfer_mm"] = {
+            n: chamfer_to_truth(m.metadata["object"], m)
+            for n, m in models[resting[0]].items()}
     summary["details"] = {
         c: {"methods": {m: details(rows[c][m]) for m in METHODS},
             "per_object": {m: {n: summarise([r for r in rows[c][m] if r["object"] == n])
@@ -463,6 +488,10 @@ def main(argv=None) -> dict:
         print(f"acquisition Chamfer, {args.acquisition_views} views (mm):",
               {k: round(v, 2) for k, v in
                summary["multi_view_acquisition_chamfer_mm"].items()})
+    if "resting_poses_acquisition_chamfer_mm" in summary:
+        values = list(summary["resting_poses_acquisition_chamfer_mm"].values())
+        print(f"acquisition Chamfer, every resting pose ({len(values)} models): "
+              f"median {np.median(values):.2f} mm, max {max(values):.2f} mm")
     if args.json:
         args.json.write_text(json.dumps(summary, indent=2))
     return summary

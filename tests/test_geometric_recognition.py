@@ -11,7 +11,7 @@ from pydrake.math import RigidTransform, RollPitchYaw
 from conftest import needs_shared_data
 from fusion_systems.metrics import transform_error
 from fusion_systems.objects import object_mesh
-from fusion_systems.vision.config import RecognitionOptions
+from fusion_systems.vision.config import FpfhOptions, RecognitionOptions
 from fusion_systems.vision.depth_noise import add_depth_noise
 from fusion_systems.vision.geometric_recognition import (RECOGNISERS,
                                                          recognise_combined,
@@ -98,3 +98,29 @@ def test_similar_cans_are_told_apart_by_size():
     depth = add_depth_noise(view.depth, focal_length=view.intrinsics.fx, rng=1)
     result = recognise_geometric(view.rgb, depth, view.intrinsics, models, X_WC=view.X_WC)
     assert result.success and result.model_name == "002_master_chef_can"
+
+
+def test_texture_check_turns_the_can_the_right_way_up(models):
+    """The can's shape is the same upside down and turned about its axis;
+    its label's SIFT matches choose the true pose among those look-alikes
+    (without them the shape's pose here is upside down, 180 deg off), and a
+    grey image leaves the shape's pose standing."""
+    X_WO = RigidTransform(RollPitchYaw(0.0, 0.0, 0.7), [0.48, -0.03, 0.0])
+    view = render_scene([("can", X_WO)])
+    depth = add_depth_noise(view.depth, focal_length=view.intrinsics.fx, rng=0)
+    options = RecognitionOptions(fpfh=FpfhOptions(texture_check=True))
+    result = recognise_geometric(view.rgb, depth, view.intrinsics, models,
+                                 X_WC=view.X_WC, options=options)
+    assert result.success and result.model_name == "can"
+    assert result.turned_by_texture
+    dp, angle = transform_error(result.X_WO, X_WO)
+    assert dp < 0.003 and angle < np.radians(3.0)
+    assert "texture_check" in result.times_s
+    grey = recognise_geometric(np.full_like(view.rgb, 128), depth, view.intrinsics,
+                               models, X_WC=view.X_WC, options=options)
+    assert grey.success and not grey.turned_by_texture
+
+
+def test_texture_check_radius_must_be_positive():
+    with pytest.raises(ValueError, match="texture_check_radius_m"):
+        FpfhOptions(texture_check_radius_m=0.0)

@@ -14,7 +14,8 @@ from fusion_systems.vision.depth_noise import add_depth_noise
 from fusion_systems.vision.recognition import recognise
 from fusion_systems.vision.scene import render_scene
 from fusion_systems.vision.simulated_acquisition import (
-    DEFAULT_X_WB_ACQUISITION, acquire_object, acquisition_camera_poses)
+    DEFAULT_X_WB_ACQUISITION, acquire_object, acquire_resting_poses,
+    acquisition_camera_poses)
 
 # Relative pose error between the acquisition views: a few millimetres and
 # half a degree, as a robot-carried camera's forward kinematics gives.
@@ -114,3 +115,19 @@ def test_a_view_too_far_off_to_register_is_left_out():
     np.testing.assert_array_equal(two.points_O, one.points_O)
     height = two.points_O[:, 2].max() - two.points_O[:, 2].min()
     assert height == pytest.approx(0.115, abs=0.005)
+
+
+def test_can_acquired_in_each_resting_pose():
+    """One model per distinct resting pose, named for it, each as accurate
+    in its own frame as the upright one (the scoring's X_BO follows the
+    pose)."""
+    acquired = acquire_resting_poses("can", views=2, X_WC_believed=believed(2))
+    names = [model.name for model, _ in acquired]
+    assert names[0] == "can@rest0" and len(set(names)) == len(names) >= 5
+    for model, _ in acquired:
+        assert model.metadata["object"] == "can"
+        assert model.name == f"can@rest{model.metadata['resting_pose']}"
+        assert chamfer_to_truth("can", model) < 2.5
+    with pytest.raises(TypeError, match="X_WB"):
+        acquire_resting_poses("can", X_WB=DEFAULT_X_WB_ACQUISITION,
+                              X_WC_believed=believed(1))

@@ -5,6 +5,7 @@ import numpy as np
 import pytest
 from pydrake.math import RigidTransform
 
+from conftest import needs_shared_data
 from fusion_systems.vision import realistic_scenes
 from fusion_systems.vision.camera import (CameraIntrinsics, default_X_WC,
                                           kinect_camera_config)
@@ -70,3 +71,32 @@ def test_light_rigs_differ_from_the_headlight():
     plain = render_scene([("can", X_WO)]).rgb.astype(float)
     lit = render_scene([("can", X_WO)], renderer_params=rigs[0]).rgb.astype(float)
     assert np.mean(np.abs(plain - lit)) > 5.0
+
+
+
+def _faces_down(name):
+    poses = realistic_scenes.resting_poses(name)
+    return np.array([poses[i].matrix().T @ [0.0, 0.0, -1.0]
+                     for i in realistic_scenes.distinct_resting_poses(name)])
+
+
+def _assert_apart(normals):
+    cosines = normals @ normals.T - 2 * np.eye(len(normals))
+    assert cosines.max() <= np.cos(np.radians(75.0)) + 1e-9
+
+
+def test_can_is_acquired_upright_upside_down_and_on_its_sides():
+    assert realistic_scenes.distinct_resting_poses("can")[0] == 0  # upright first
+    can = _faces_down("can")
+    assert 5 <= len(can) <= 6
+    assert sum(abs(n[2]) > 0.99 for n in can) == 2  # its bottom and its lid
+    _assert_apart(can)
+    with pytest.raises(ValueError, match="min_angle_deg"):
+        realistic_scenes.distinct_resting_poses("can", min_angle_deg=0.0)
+
+
+@needs_shared_data
+def test_box_is_acquired_on_each_of_its_six_faces():
+    box = _faces_down("003_cracker_box")
+    assert len(box) == 6
+    _assert_apart(box)

@@ -120,11 +120,21 @@ class FpfhOptions:
     min_fitness: float = 0.5
     # ... and the depth image must agree with it (``depth_consistency``).
     min_depth_fitness: float = 0.8
+    # Check the shape's pose against texture: the image's SIFT matches to
+    # the model choose among the poses the shape allows (its half turns,
+    # its turns of revolution), and the pose is refit to the agreeing
+    # matches and the depth (the SIFT pipeline's geometric rescue, with its
+    # thresholds). Off: the shape's pose, which may be a box upside down.
+    texture_check: bool = False
+    # A match agrees with a candidate pose within this distance (the
+    # candidates' turns are 30 deg apart: 9 mm at a soup can's label).
+    texture_check_radius_m: float = 0.02
 
     def __post_init__(self):
         _positive(self, "voxel_m", "normal_radius_m", "feature_radius_m",
                   "cluster_distance_m", "ransac_threshold_m",
-                  "ransac_iterations", "icp_threshold_m", "edge_tolerance")
+                  "ransac_iterations", "icp_threshold_m", "edge_tolerance",
+                  "texture_check_radius_m")
         for name in ("min_cluster_points", "max_clusters"):
             if not (isinstance(getattr(self, name), int) and getattr(self, name) >= 1):
                 raise ValueError(f"FpfhOptions.{name} must be an int >= 1, "

@@ -28,11 +28,21 @@ seeded RANSAC, ICP (the geometric peer of ``recognition.recognise``).
 4. the pair whose pose explains the most of its cluster, weighted by how
    well the depth image agrees with it (``recognition.depth_consistency``)
    wins; it must explain ``min_fitness`` of its cluster and pass
-   ``min_depth_fitness``.
+   ``min_depth_fitness``;
+5. with ``texture_check``: the image's SIFT features matched to the
+   winner's (``recognition``'s ratio test) choose among the poses its
+   shape allows: the pose itself, its half turns about the model's
+   principal axes and, for a body of revolution, its turns about the axis
+   in 30 deg steps, each upright and upside down; the candidate with the
+   most matches within ``texture_check_radius_m`` is refit to them and the
+   depth by the SIFT pipeline's geometric rescue, which keeps it only if
+   enough matches agree closely and the depth agrees; else the shape's pose
+   stands.
 
 Geometry alone does not read labels: objects of one shape (the cans) are
 told apart by size only; a symmetric shape's pose is fixed only up to its
-symmetry (a can's turn about its axis, a box or a can upside down).
+symmetry (a can's turn about its axis, a box or a can upside down), unless
+stage 5 reads the texture.
 
 ``recognise_combined`` runs the SIFT pipeline and falls back on this one
 when texture fails; ``RECOGNISERS`` maps ``RecognitionOptions.method`` to
@@ -45,6 +55,7 @@ import collections
 import dataclasses
 import time
 
+import cv2
 import numpy as np
 import open3d as o3d
 from pydrake.math import RigidTransform
@@ -58,9 +69,13 @@ from fusion_systems.vision.config import FpfhOptions, RecognitionOptions
 from fusion_systems.vision.geometry import (icp_point_to_plane, ransac_rigid,
                                             voxel_downsample)
 from fusion_systems.vision.recognition import (STATUS_OK, RecognitionResult,
-                                               _prepared, _success,
-                                               _surface_tree, free_turn,
-                                               depth_consistency, recognise)
+                                               _lifted_features, _per_model,
+                                               _prepared, _ratio_matches,
+                                               _rescue, _revolution, _success,
+                                               _surface_tree,
+                                               check_feature_settings,
+                                               depth_consistency, free_turn,
+                                               recognise)
 from fusion_systems.vision.uncertainty import (registration_covariance,
                                                surface_information)
 
@@ -171,6 +186,8 @@ def recognise_geometric(rgb: np.ndarray, depth: np.ndarray,
     options, rgb, depth, mask, times = _prepared(rgb, depth, intrinsics,
                                                  models, options)
     fpfh = options.fpfh
+    if fpfh.texture_check:
+        check_feature_settings(models, options)
     start = time.perf_counter()
     points_C = voxel_downsample(depth_to_points(depth, intrinsics, mask), fpfh.voxel_m)
     groups = clusters(points_C, fpfh)
@@ -236,6 +253,13 @@ def recognise_geometric(rgb: np.ndarray, depth: np.ndarray,
     if fitness < fpfh.min_fitness or consistency < fpfh.min_depth_fitness:
         return RecognitionResult(status="inconsistent with depth",
                                  model_name=model.name, **stages, **common)
+    if fpfh.texture_check:
+        start = time.perf_counter()
+        checked = _texture_checked(T, model, rgb, depth, mask, intrinsics, options)
+        times["texture_check"] = time.perf_counter() - start
+        if checked is not None:
+            T, refit = checked
+            stages.update(refit, turned_by_texture=True)
     start = time.perf_counter()
     covariance = registration_covariance(surface_information(
         T, cluster_C, model.points_O, model.normals_O, _surface_tree(model),
@@ -244,6 +268,56 @@ def recognise_geometric(rgb: np.ndarray, depth: np.ndarray,
         free_twist=free_turn(model, options)))
     times["covariance"] = time.perf_counter() - start
     return _success(T, X_WC, STATUS_OK, model.name, covariance, stages, common)
+
+
+def _turn(R: np.ndarray, c: np.ndarray) -> np.ndarray:
+    """4x4 X_OS: the rotation R about the point c."""
+    S = np.eye(4)
+    S[:3, :3], S[:3, 3] = R, c - R @ c
+    return S
+
+
+def _look_alikes(model: ObjectModel) -> list[np.ndarray]:
+    """[X_OS], the identity first: the poses X_CO X_OS the model's shape
+    allows as well as X_CO (stage 5), computed once per model."""
+    def make(m):
+        centre = m.points_O.mean(axis=0)
+        q = m.points_O - centre
+        _, axes = np.linalg.eigh(q.T @ q)
+        flips = [_turn(2 * np.outer(a, a) - np.eye(3), centre) for a in axes.T]
+        u = _revolution(m)
+        if u is None:
+            return [np.eye(4)] + flips
+        a, c = u[:3], np.cross(u[:3], u[3:])  # the axis and its point
+        # Upside down: half a turn about the principal axis most across a.
+        flip = flips[int(np.argmin(np.abs(axes.T @ a)))]
+        turns = [_turn(cv2.Rodrigues(a * np.radians(angle))[0], c)
+                 for angle in range(0, 360, 30)]
+        return turns + [S @ flip for S in turns]
+    return _per_model(model, "look_alikes", make)
+
+
+def _texture_checked(T: np.ndarray, model: ObjectModel, rgb: np.ndarray,
+                     depth: np.ndarray, mask: np.ndarray,
+                     intrinsics: CameraIntrinsics, options: RecognitionOptions):
+    """Stage 5: (X_CO 4x4, stage fields) of the look-alike of ``T`` that the
+    image's SIFT matches to ``model`` support, refit by the SIFT
+    pipeline's rescue; None when the texture does not confirm one."""
+    descriptors, p_CK = _lifted_features(rgb, depth, mask, intrinsics, options)
+    if len(descriptors) < options.rescue_min_inliers:
+        return None
+    pairs = _ratio_matches(descriptors, [model], options)[model.name]
+    p_O, p_C = model.keypoints_O[pairs[:, 1]], p_CK[pairs[:, 0]]
+    best, agree = None, np.zeros(0, int)
+    for S in _look_alikes(model):
+        X = T @ S
+        close = np.flatnonzero(np.linalg.norm(p_O @ X[:3, :3].T + X[:3, 3] - p_C, axis=1)
+                               < options.fpfh.texture_check_radius_m)
+        if len(close) > len(agree):
+            best, agree = X, close
+    if len(agree) < options.rescue_min_inliers:
+        return None
+    return _rescue(best, model, p_O, p_C, agree, depth, mask, intrinsics, options)
 
 
 def recognise_combined(rgb: np.ndarray, depth: np.ndarray,

@@ -8,6 +8,8 @@ Each part is drawn from a seeded generator; the benchmark
   (a can upright, upside down and lying on its side; a box on each face):
   the faces of its convex hull on which it stays (its centre of mass
   projects inside the face), one per distinct face normal;
+- ``distinct_resting_poses``: the resting poses an acquisition session
+  puts the object in, each showing the camera a side the others hide;
 - ``pose_in_view``: a resting pose, turned about the vertical by a uniform
   yaw, at a uniform place on the table where the whole object is in the
   camera's image;
@@ -90,6 +92,31 @@ def resting_poses(name: str, *, min_area_fraction: float = 0.01
     return tuple(poses[i] for i in order)
 
 
+def distinct_resting_poses(name: str, *, min_angle_deg: float = 75.0
+                           ) -> tuple[int, ...]:
+    """Indices into ``resting_poses(name)`` of the poses a model database
+    holds one acquisition of: the upright pose first, then each pose (in
+    ``resting_poses``' order, largest faces first) whose face down is at
+    least ``min_angle_deg`` from every chosen pose's: a box's six faces
+    (its scan's normals a few degrees off square), the drill's four sides
+    (two of them 78 deg apart), a can upright, upside down and lying on
+    three or four sides about a quarter turn apart (a camera above sees
+    about half of a lying can's side).
+
+    Raises:
+        ValueError: if ``min_angle_deg`` is not in (0, 180].
+    """
+    if not 0.0 < min_angle_deg <= 180.0:
+        raise ValueError(f"min_angle_deg must be in (0, 180], got {min_angle_deg!r}")
+    down_O = [R.matrix().T @ [0.0, 0.0, -1.0] for R in resting_poses(name)]
+    chosen = []
+    for i, n in enumerate(down_O):
+        if all(n @ down_O[j] <= np.cos(np.radians(min_angle_deg)) + 1e-9
+               for j in chosen):
+            chosen.append(i)
+    return tuple(chosen)
+
+
 def _com_inside(vertices, normal, com, margin=1e-5) -> bool:
     x = np.cross(normal, [1.0, 0.0, 0.0] if abs(normal[0]) < 0.9 else [0.0, 1.0, 0.0])
     x /= np.linalg.norm(x)
@@ -118,7 +145,7 @@ def is_upright(R_WO: RotationMatrix) -> bool:
     return bool(R_WO.col(2)[2] > np.cos(np.radians(10)))
 
 
-def _pose_on_table(name: str, R_WO: RotationMatrix, p_xy) -> RigidTransform:
+def pose_on_table(name: str, R_WO: RotationMatrix, p_xy) -> RigidTransform:
     """The pose with rotation R_WO whose lowest point touches z = 0 at the
     horizontal position ``p_xy``, its footprint centred there."""
     points_W = object_shape(name).hull_O @ R_WO.matrix().T
@@ -158,7 +185,7 @@ def pose_in_view(name: str, R_WO: RotationMatrix, *, X_WC: RigidTransform,
     low, high = np.array(TABLE_REGION_W)
     for _ in range(attempts):
         R = RotationMatrix.MakeZRotation(rng.uniform(-np.pi, np.pi)) @ R_WO
-        X_WO = _pose_on_table(name, R, rng.uniform(low, high))
+        X_WO = pose_on_table(name, R, rng.uniform(low, high))
         if in_image(name, X_WO, X_WC, intrinsics):
             return X_WO
     raise ValueError(f"pose_in_view: no place on the table shows {name!r} whole")
@@ -192,7 +219,7 @@ def distractors(name: str, X_WO: RigidTransform, candidates, *,
             gap = DISTRACTOR_GAP_M[0]
             if all(np.linalg.norm(p - q) > r + radius + gap for q, r in placed):
                 placed.append((p, radius))
-                result.append((other, _pose_on_table(other, R_yaw, p)))
+                result.append((other, pose_on_table(other, R_yaw, p)))
                 break
     return result
 

@@ -104,6 +104,9 @@ class RecognitionResult:
             kept.
         depth_fitness: ``depth_consistency`` of the final pose: the fraction
             of the model's visible, unoccluded points that the depth confirms.
+        turned_by_texture: a geometric pose refit to the SIFT matches that
+            agree with it or with one of its look-alikes
+            (``FpfhOptions.texture_check``).
         covariance_O: (6, 6) covariance of the registration's pose error
             xi = [w; v] in O (X_CO_true = X_CO exp(xi), rad and m; see
             ``vision.uncertainty``), nan on failure.
@@ -128,6 +131,7 @@ class RecognitionResult:
     icp_fitness: float = float("nan")
     icp_used: bool = False
     depth_fitness: float = float("nan")
+    turned_by_texture: bool = False
     covariance_O: np.ndarray = dataclasses.field(
         default_factory=lambda: np.full((6, 6), np.nan))
     times_s: dict = dataclasses.field(default_factory=dict)

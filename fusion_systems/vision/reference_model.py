@@ -103,7 +103,7 @@ def build_reference_model(name: str, *, n_views: int = 24,
         descriptors=np.concatenate(descriptors).astype(np.float32),
         keypoints_O=np.concatenate(keypoints_O),
         created=datetime.datetime.now(datetime.timezone.utc).isoformat(),
-        metadata={"source": "reference_views", "views": poses,
+        metadata={"source": "reference_views", "object": name, "views": poses,
                   "keypoint_view": views,
                   "sift_equalised": equalise_brightness,
                   "X_BO": np.eye(4).tolist()})

@@ -5,6 +5,11 @@ images and the believed camera poses).
 The K views come from K camera poses around the object (a second camera,
 or the robot carrying one): the first is the given camera's, the others that
 pose turned about the vertical axis through the object by 360 k / K deg.
+
+``acquire_resting_poses`` acquires one model per distinct resting pose
+(``realistic_scenes.distinct_resting_poses``), as an operator would put the
+object down on each side in turn: a database of them shows recognition the
+faces that an upright acquisition never sees (a can's lid, a box's back).
 """
 
 import dataclasses
@@ -23,6 +28,8 @@ from fusion_systems.vision.colour_noise import add_colour_noise
 from fusion_systems.vision.config import (AcquisitionConfig, ColourNoiseConfig,
                                           DepthNoiseConfig)
 from fusion_systems.vision.depth_noise import add_depth_noise
+from fusion_systems.vision.realistic_scenes import (distinct_resting_poses,
+                                                    pose_on_table, resting_poses)
 from fusion_systems.vision.scene import render_scene
 
 # Where the object stands for acquisition by default (W: z up, table z = 0).
@@ -110,3 +117,46 @@ def acquire_object(name: str, *, views: int = 1,
                     X_WB_acquisition=X_WB.GetAsMatrix4().tolist())
     return dataclasses.replace(model, metadata=metadata), report
 
+
+
+def acquire_resting_poses(name: str, *, min_angle_deg: float = 75.0,
+                          seed: int = 0, **kwargs
+                          ) -> list[tuple[ObjectModel, AcquisitionReport]]:
+    """``acquire_object`` of the object put down in each of its distinct
+    resting poses (``realistic_scenes.distinct_resting_poses(name,
+    min_angle_deg=)``, upright first), each time with its footprint centred
+    at ``DEFAULT_X_WB_ACQUISITION``'s place and the same cameras.
+
+    Args:
+        name: a catalogue object.
+        min_angle_deg: how far apart the poses' faces down are.
+        seed: placement k (the k-th pose acquired) draws its noise from
+            ``seed + k``.
+        kwargs: the other arguments of ``acquire_object`` but ``X_WB`` and
+            ``model_name``; by default ``X_WC_true`` circles the footprint's
+            centre (``acquisition_camera_poses`` about it), as
+            ``acquire_object``'s cameras circle an upright object's.
+
+    Returns:
+        ``(model, report)`` per pose; model k is named
+        ``f"{name}@rest{i}"``, ``i`` its index in
+        ``realistic_scenes.resting_poses(name)`` (also
+        ``metadata["resting_pose"]``); ``metadata["object"]`` is ``name``.
+    """
+    for forbidden in ("X_WB", "model_name"):
+        if forbidden in kwargs:
+            raise TypeError(f"acquire_resting_poses sets {forbidden} itself")
+    p_W_place = DEFAULT_X_WB_ACQUISITION.translation()
+    if kwargs.get("X_WC_true") is None:
+        # The cameras circle the footprint's centre, whatever the pose.
+        config = kwargs.get("camera_config") or kinect_camera_config()
+        kwargs["X_WC_true"] = acquisition_camera_poses(
+            camera_X_WC(config), p_W_place, kwargs.get("views", 1))
+    acquired = []
+    for k, i in enumerate(distinct_resting_poses(name, min_angle_deg=min_angle_deg)):
+        model, report = acquire_object(
+            name, X_WB=pose_on_table(name, resting_poses(name)[i], p_W_place[:2]),
+            model_name=f"{name}@rest{i}", seed=seed + k, **kwargs)
+        acquired.append((dataclasses.replace(
+            model, metadata=dict(model.metadata, resting_pose=i)), report))
+    return acquired
