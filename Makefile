@@ -204,6 +204,8 @@ results: setup
 	DRAKE_ALLOW_NETWORK=meshcat $(PY) benchmarks/vision.py --trials 16 --acquisition '{upsample_below: 200}' --json $(RESULTS)/vision_upsampled.json
 	DRAKE_ALLOW_NETWORK=meshcat $(PY) benchmarks/vision.py --trials 16 --recognition '$(EQUALISED)' --acquisition '{equalise_brightness: true, upsample_below: 200}' --json $(RESULTS)/vision_equalised_upsampled.json
 	DRAKE_ALLOW_NETWORK=meshcat $(PY) benchmarks/vision.py --trials 16 --recognition '$(EQUALISED)' --acquisition '{equalise_brightness: true, upsample_below: 200}' --target-only --json $(RESULTS)/vision_target_only.json
+	DRAKE_ALLOW_NETWORK=meshcat $(PY) benchmarks/vision.py --trials 16 --recognition '{equalise_brightness: true, fpfh: {texture_check: true}}' --acquisition '{equalise_brightness: true, upsample_below: 200}' --target-only --json $(RESULTS)/vision_texture_check.json
+	DRAKE_ALLOW_NETWORK=meshcat $(PY) benchmarks/vision.py --trials 16 --recognition '{equalise_brightness: true, fpfh: {texture_check: true}}' --acquisition '{equalise_brightness: true, upsample_below: 200}' --target-only --self-filter --json $(RESULTS)/vision_self_filter.json
 	DRAKE_ALLOW_NETWORK=meshcat $(PY) benchmarks/self_filter.py --scenario_name Push --json $(RESULTS)/self_filter.json
 	DRAKE_ALLOW_NETWORK=meshcat $(PY) benchmarks/tracking_profile.py --scenario_name Push --json $(RESULTS)/tracking_profile.json --out $(RESULTS)/profile_push
 	$(PY) benchmarks/touched_surface.py --json $(RESULTS)/touched_surface.json

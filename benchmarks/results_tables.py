@@ -423,20 +423,39 @@ VISION_VARIANTS = (
     ("vision_equalised.json", "brightness equalised"),
     ("vision_upsampled.json", "models' keypoints enlarged"),
     ("vision_equalised_upsampled.json", "both"),
-    ("vision_target_only.json", "both, the target's model only"),
 )
+# The runs that search for the target's models only, each adding one thing.
+VISION_TARGET_ONLY = (
+    ("vision_target_only.json", "both settings, target only"),
+    ("vision_texture_check.json", "+ texture check"),
+    ("vision_self_filter.json", "+ self-filter"),
+)
+
+
+def _vision_records(results: Path, runs) -> tuple[list, list]:
+    """The runs' (label, record) found in ``results`` and every condition
+    any of them holds, in order (a run may lack conditions others have)."""
+    records = [(label, json.loads((results / name).read_text()))
+               for name, label in runs if (results / name).is_file()]
+    conditions = dict.fromkeys(c for _, record in records for c in record["conditions"])
+    return records, list(conditions)
+
+
+def _rate_and_error(M) -> str:
+    return (f"{M['recognition_rate']:.0%} ({_cell(M['median_translation_error_mm'], 1)} mm, "
+            f"{_cell(M['median_rotation_error_deg'], 1)}°)")
 
 
 def vision_variants_table(results: Path) -> None:
     """README's table of what the SIFT settings change, per condition:
     recognition of SIFT and of combined (and combined's median error)
-    under each of VISION_VARIANTS' runs."""
-    records = [(label, json.loads((results / name).read_text()))
-               for name, label in VISION_VARIANTS if (results / name).is_file()]
+    under each of VISION_VARIANTS' runs ("–" where a run lacks the
+    condition)."""
+    records, conditions = _vision_records(results, VISION_VARIANTS)
     if len(records) < 2:
         return
     rows = []
-    for condition in records[0][1]["conditions"]:
+    for condition in conditions:
         cells = []
         for _, record in records:
             methods = record["conditions"].get(condition, {}).get("methods")
@@ -444,13 +463,34 @@ def vision_variants_table(results: Path) -> None:
                 cells.append("– | –")
                 continue
             S, C = methods["sift"], methods["combined"]
-            cells.append(f"{S['recognition_rate']:.0%} | {C['recognition_rate']:.0%}"
-                         f" ({_cell(C['median_translation_error_mm'], 1)} mm, "
-                         f"{_cell(C['median_rotation_error_deg'], 1)}°)")
+            cells.append(f"{S['recognition_rate']:.0%} | {_rate_and_error(C)}")
         rows.append(f"| {condition} | " + " | ".join(cells) + " |")
     columns = ["condition"]
     for label, _ in records:
         columns += [f"sift, {label}", f"combined, {label}"]
+    _print_table(columns, rows)
+
+
+def vision_target_only_table(results: Path) -> None:
+    """README's table of the runs that search for the target's models only
+    (VISION_TARGET_ONLY): per condition and run, each method's recognition
+    and median errors, and the wrong results' share."""
+    records, conditions = _vision_records(results, VISION_TARGET_ONLY)
+    if not records:
+        return
+    rows = []
+    for condition in conditions:
+        cells = []
+        for _, record in records:
+            methods = record["conditions"].get(condition, {}).get("methods")
+            for method in ("sift", "fpfh", "combined"):
+                cells.append("–" if methods is None else _rate_and_error(methods[method]))
+            cells.append("–" if methods is None else
+                         f"{methods['combined']['wrong_object_rate']:.0%}")
+        rows.append(f"| {condition} | " + " | ".join(cells) + " |")
+    columns = ["condition"]
+    for label, _ in records:
+        columns += [f"sift, {label}", "fpfh", "combined", "combined wrong"]
     _print_table(columns, rows)
 
 
@@ -642,6 +682,7 @@ def main(argv=None) -> int:
     placement_table(args.results)
     vision_table(args.results)
     vision_variants_table(args.results)
+    vision_target_only_table(args.results)
     reality_gap_table(args.results)
     sweep_table(args.results)
     per_object_table(args.results)

@@ -61,6 +61,10 @@ the enlarged crop, as recognition's); the reference views follow
 each image for the target's models alone (its one model, or its models
 of every resting pose), as the station does (its task names the object it
 grasps), not the whole database: a result is then the target or wrong.
+``--self-filter`` gives the robot's own pixels no depth before recognition
+in the conditions with the hand, as the station's tracker does (see
+``SelfFilter``; ``details``' ``self_filter`` scores its mask on the label
+image).
 
 Scoring (simulator truth, through the true camera pose for the decisions):
 a result is *on* an object when the centre of the object's true mesh,
@@ -87,7 +91,8 @@ median visible fraction of the target.
 Usage:
     python benchmarks/vision.py [--trials N] [--seed S] [--objects A,B]
         [--conditions C1,C2] [--acquisition-views K] [--reference-views K]
-        [--recognition YAML] [--acquisition YAML] [--target-only] [--tiny]
+        [--recognition YAML] [--acquisition YAML] [--target-only]
+        [--self-filter] [--tiny]
         [--json PATH]
 """
 
@@ -110,7 +115,12 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 from pydrake.common.yaml import yaml_dump_typed, yaml_load_typed  # noqa: E402
 from pydrake.math import RigidTransform  # noqa: E402
 
+from fusion_systems import hand  # noqa: E402
 from fusion_systems.cli.arguments import check_json_path  # noqa: E402
+from fusion_systems.contact_sensing.configs import (  # noqa: E402
+    ARM_JOINT_ANGLE_NOISE_STD, JOINT_ANGLE_NOISE_STD, JOINT_OFFSET_ERROR_STD,
+    LINK_POSITION_ERROR_STD, KinematicErrorConfig)
+from fusion_systems.grasping.kinematics import HandArmKinematics  # noqa: E402
 from fusion_systems.metrics import transform_error  # noqa: E402
 from fusion_systems.objects import (OBJECT_NAMES, object_mesh,  # noqa: E402
                                     object_surface_points)
@@ -126,7 +136,10 @@ from fusion_systems.vision.geometric_recognition import \
     recognise_geometric  # noqa: E402
 from fusion_systems.vision.recognition import recognise  # noqa: E402
 from fusion_systems.vision.reference_model import build_reference_model  # noqa: E402
-from fusion_systems.vision.scene import render_scene  # noqa: E402
+from fusion_systems.tracking.tracker import TrackerConfig, fit_table_plane  # noqa: E402
+from fusion_systems.vision.scene import HAND_ARM_NAME, render_scene  # noqa: E402
+from fusion_systems.vision.self_filter import (RobotSurface,  # noqa: E402
+                                               SelfFilterConfig, robot_pixels)
 from fusion_systems.vision.simulated_acquisition import (  # noqa: E402
     DEFAULT_X_WB_ACQUISITION, acquire_object, acquire_resting_poses,
     acquisition_camera_poses)
@@ -248,6 +261,52 @@ def render(scene, candidates, *, renderer_params=None, hand_q=None):
                         renderer_params=renderer_params, hand_q=hand_q)
 
 
+class SelfFilter:
+    """``--self-filter``: the robot's pixels, found as the tracker finds
+    them (``vision.self_filter``: the hand-arm's visual model at the
+    encoders' angles through the robot's own kinematic model, with the
+    realistic errors of ``contact_sensing.configs``, seen through the
+    believed camera pose and registered on the depth), are given no depth
+    before recognition, so that neither recogniser takes the hand for part
+    of the object."""
+
+    def __init__(self, seed: int):
+        self.kinematics = HandArmKinematics(kinematic_error=KinematicErrorConfig(
+            link_position_error_std=LINK_POSITION_ERROR_STD,
+            joint_offset_error_std=JOINT_OFFSET_ERROR_STD, seed=seed))
+        self.config = SelfFilterConfig()
+        k = self.kinematics
+        self.surface = RobotSurface.of(k.plant, k.scene_graph, k.model,
+                                       spacing=self.config.spacing, seed=seed)
+        arm = np.arange(len(hand.ALL_JOINTS)) < len(hand.ARM_JOINTS)
+        self.encoder_std = np.where(arm, ARM_JOINT_ANGLE_NOISE_STD, JOINT_ANGLE_NOISE_STD)
+
+    def __call__(self, depth, intrinsics, X_WC, q, rng) -> np.ndarray:
+        """(H, W) bool: the robot's pixels, with the hand-arm at the true
+        angles ``q`` as its encoders read them."""
+        k = self.kinematics
+        k.plant.SetPositions(k.context, q + self.encoder_std * rng.standard_normal(len(q)))
+        p_WR, n_WR = self.surface.in_world(k.plant, k.context)
+        plane = fit_table_plane(depth, intrinsics,
+                                threshold=TrackerConfig().plane_threshold)
+        mask, _, _ = robot_pixels(depth, intrinsics, X_WC, p_WR, n_WR,
+                                  (slice(0, intrinsics.height), slice(0, intrinsics.width)),
+                                  table_plane_C=plane,
+                                  config=self.config)
+        return mask
+
+
+def robot_share(robot: np.ndarray, view, name: str, depth: np.ndarray) -> dict:
+    """What the self-filter's mask took, scored on the label image: the
+    share of the hand-arm's pixels with a depth return (the others, the
+    arm nearer than the camera's range, are no point to any recogniser)
+    it found, and of the target's it took."""
+    returned = np.isfinite(depth) & (depth > 0)
+    truth, target = view.mask_of(HAND_ARM_NAME) & returned, view.mask_of(name)
+    return {"robot_found": float((robot & truth).sum() / max(truth.sum(), 1)),
+            "target_taken": float((robot & target).sum() / max(target.sum(), 1))}
+
+
 def score(name, result, time_ms, scene, database, X_WC_true, X_WC_believed):
     """One method's row for one trial (see the module doc); ``database``:
     model name -> (object, true X_BO)."""
@@ -326,6 +385,9 @@ def main(argv=None) -> dict:
                         "distractors come from the whole catalogue")
     parser.add_argument("--conditions", default=",".join(CONDITIONS))
     parser.add_argument("--acquisition-views", type=int, default=4)
+    parser.add_argument("--self-filter", action="store_true",
+                        help="remove the robot's pixels (found by the robot "
+                        "self-filter) from the depth before recognition")
     parser.add_argument("--reference-views", type=int, default=24,
                         help="views of the oracle's reference models")
     parser.add_argument("--recognition", default="{}",
@@ -396,6 +458,8 @@ def main(argv=None) -> dict:
                       for s, m, n in models)
     print(f"models: {time.perf_counter() - start:.1f} s: {built}")
     rigs = realistic_scenes.light_rigs(LIGHT_RIGS, seed=args.seed)
+    self_filter = SelfFilter(args.seed) if args.self_filter else None
+    robot_found = {c: [] for c in conditions}
     candidates = list(OBJECT_NAMES)
 
     rows = {c: {m: [] for m in METHODS} for c in conditions}
@@ -421,6 +485,13 @@ def main(argv=None) -> dict:
             rgb = (add_colour_noise(view.rgb, config=colour_noise, rng=rng)
                    if condition.colour_noise else view.rgb)
             depth = add_depth_noise(view.depth, focal_length=view.intrinsics.fx, rng=rng)
+            if self_filter is not None and q is not None:
+                # Its own stream: the trial draws as it does without it.
+                encoders = np.random.default_rng(
+                    [args.seed, list(CONDITIONS).index(c), trial, 1])
+                robot = self_filter(depth, view.intrinsics, X_WC, q, encoders)
+                robot_found[c].append(robot_share(robot, view, name, depth))
+                depth = np.where(robot, 0.0, depth)
             runs = {}
             for method, recogniser in (("sift", recognise), ("fpfh", recognise_geometric)):
                 t = time.perf_counter()
@@ -459,7 +530,10 @@ def main(argv=None) -> dict:
             "per_object": {m: {n: summarise([r for r in rows[c][m] if r["object"] == n])
                                for n in names} for m in METHODS},
             "median_visible_fraction": (float(np.median(visible[c])) if visible[c]
-                                        else 1.0)}
+                                        else 1.0),
+            **({"self_filter": {k: float(np.median([f[k] for f in robot_found[c]]))
+                                for k in ("robot_found", "target_taken")}}
+               if robot_found[c] else {})}
         for c in conditions}
     summary.update({
         "objects": names, "seed": args.seed, "acquisition_views": args.acquisition_views,
@@ -467,6 +541,7 @@ def main(argv=None) -> dict:
         "recognition_options": yaml.safe_load(yaml_dump_typed(options)),
         "acquisition_options": yaml.safe_load(yaml_dump_typed(acquisition)),
         "target_only": args.target_only,
+        "self_filter": args.self_filter,
         "injected_calibration_error": {"translation_mm": 1e3 * MISCALIBRATION[0],
                                        "rotation_deg": float(np.degrees(MISCALIBRATION[1]))},
         "oracle": {"all_oracle_reference_views": "reference views of the exact mesh"},

@@ -243,3 +243,24 @@ def test_vision_variants_table_puts_each_setting_of_a_condition_on_one_row(
     (tmp_path / "vision_equalised.json").unlink()
     tables.vision_variants_table(tmp_path)
     assert capsys.readouterr().out == ""
+
+
+def test_vision_target_only_table_shows_every_runs_conditions(tmp_path, capsys):
+    """A condition only a later run holds gets its row, "–" for the runs
+    without it; each method's rate and errors and combined's wrong share."""
+    tables = load_module(PROJECT_ROOT / "benchmarks" / "results_tables.py",
+                         "results_tables")
+
+    def methods(rate):
+        M = {"recognition_rate": rate, "wrong_object_rate": 0.0625,
+             "median_translation_error_mm": 1.63, "median_rotation_error_deg": 0.64}
+        return {"trials": 16, "methods": {m: M for m in ("sift", "fpfh", "combined")}}
+
+    (tmp_path / "vision_target_only.json").write_text(json.dumps(
+        {"conditions": {"upright": methods(0.5)}}))
+    (tmp_path / "vision_texture_check.json").write_text(json.dumps(
+        {"conditions": {"upright": methods(0.5), "lying": methods(1.0)}}))
+    tables.vision_target_only_table(tmp_path)
+    cell = "100% (1.6 mm, 0.6°)"
+    assert _printed_rows(capsys, "| lying") == [
+        f"| lying | – | – | – | – | {cell} | {cell} | {cell} | 6% |"]

@@ -83,3 +83,18 @@ def test_bad_arguments_are_named_before_any_work(tmp_path, capsys):
         with pytest.raises(SystemExit):
             benchmark.main(argv)
         assert named in capsys.readouterr().err
+
+
+def test_self_filter_takes_the_hand_and_leaves_the_object():
+    """``--self-filter`` finds the hand-arm's pixels through the robot's own
+    (imperfect) kinematic model and believed camera pose, scored on the
+    label image: most of the hand's pixels that have a depth (the padding
+    is 8 mm, the kinematic model's error at the fingertips about 5 mm) and
+    almost none of the object it is about to grasp."""
+    benchmark = load_module(PROJECT_ROOT / "benchmarks" / "vision.py", "vision_benchmark")
+    summary = benchmark.main(["--conditions", "hand_occluded", "--trials", "2",
+                              "--objects", "can", "--target-only", "--self-filter"])
+    assert summary["self_filter"] is True
+    found = summary["details"]["hand_occluded"]["self_filter"]
+    assert found["robot_found"] > 0.9
+    assert found["target_taken"] < 0.02

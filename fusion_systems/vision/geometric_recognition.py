@@ -68,7 +68,8 @@ from fusion_systems.vision.camera import CameraIntrinsics, depth_to_points
 from fusion_systems.vision.config import FpfhOptions, RecognitionOptions
 from fusion_systems.vision.geometry import (icp_point_to_plane, ransac_rigid,
                                             voxel_downsample)
-from fusion_systems.vision.recognition import (STATUS_OK, RecognitionResult,
+from fusion_systems.vision.recognition import (MODEL_CACHE_SIZE, STATUS_OK,
+                                               RecognitionResult,
                                                _lifted_features, _per_model,
                                                _prepared, _ratio_matches,
                                                _rescue, _revolution, _success,
@@ -130,7 +131,7 @@ def _model_features(model: ObjectModel, options: FpfhOptions) -> _ModelFeatures:
         diameter = float(np.linalg.norm(points.max(0) - points.min(0)))
         entry = (model, _ModelFeatures(points, features, diameter))
         _FEATURES[key] = entry
-        while len(_FEATURES) > 32:
+        while len(_FEATURES) > MODEL_CACHE_SIZE:
             _FEATURES.popitem(last=False)
     return entry[1]
 

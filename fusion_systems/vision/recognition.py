@@ -570,6 +570,11 @@ def _refine(T: np.ndarray, model: ObjectModel, p_O: np.ndarray, p_C: np.ndarray,
 
 
 _SURFACES: "collections.OrderedDict[tuple, tuple]" = collections.OrderedDict()
+# Entries per model cache: each model keeps a few (its k-d tree, its turn
+# of revolution, ...), and a cache smaller than the database searched is
+# emptied by every frame (42 models of every resting pose in the vision
+# benchmark).
+MODEL_CACHE_SIZE = 512
 
 
 def _per_model(model: ObjectModel, key: str, make):
@@ -578,7 +583,7 @@ def _per_model(model: ObjectModel, key: str, make):
     if entry is None or entry[0] is not model:
         entry = (model, make(model))
         _SURFACES[(id(model), key)] = entry
-        while len(_SURFACES) > 32:
+        while len(_SURFACES) > MODEL_CACHE_SIZE:
             _SURFACES.popitem(last=False)
     return entry[1]
 
