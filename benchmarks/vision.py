@@ -266,7 +266,10 @@ class SelfFilter:
     them (``vision.self_filter``: the hand-arm's visual model at the
     encoders' angles through the robot's own kinematic model, with the
     realistic errors of ``contact_sensing.configs``, seen through the
-    believed camera pose and registered on the depth), are given no depth
+    believed camera pose and registered on the depth at the finest
+    threshold only: the camera is calibrated, so the robot is where its
+    model puts it but for that model's millimetres, and a coarse
+    registration pairs it with the objects around it), are given no depth
     before recognition, so that neither recogniser takes the hand for part
     of the object."""
 
@@ -291,7 +294,7 @@ class SelfFilter:
                                 threshold=TrackerConfig().plane_threshold)
         mask, _, _ = robot_pixels(depth, intrinsics, X_WC, p_WR, n_WR,
                                   (slice(0, intrinsics.height), slice(0, intrinsics.width)),
-                                  table_plane_C=plane,
+                                  T_init=np.eye(4), table_plane_C=plane,
                                   config=self.config)
         return mask
 
