@@ -441,6 +441,15 @@ def _vision_records(results: Path, runs) -> tuple[list, list]:
     return records, list(conditions)
 
 
+def _vision_rows(records, conditions, cells) -> list[str]:
+    """A row per condition: ``cells(methods)`` of each run in turn (its
+    ``methods`` of the condition, None where it lacks it)."""
+    return ["| " + " | ".join([condition] + [
+        cell for _, record in records
+        for cell in cells(record["conditions"].get(condition, {}).get("methods"))]) + " |"
+        for condition in conditions]
+
+
 def _rate_and_error(M) -> str:
     return (f"{M['recognition_rate']:.0%} ({_cell(M['median_translation_error_mm'], 1)} mm, "
             f"{_cell(M['median_rotation_error_deg'], 1)}°)")
@@ -454,17 +463,12 @@ def vision_variants_table(results: Path) -> None:
     records, conditions = _vision_records(results, VISION_VARIANTS)
     if len(records) < 2:
         return
-    rows = []
-    for condition in conditions:
-        cells = []
-        for _, record in records:
-            methods = record["conditions"].get(condition, {}).get("methods")
-            if methods is None:
-                cells.append("– | –")
-                continue
-            S, C = methods["sift"], methods["combined"]
-            cells.append(f"{S['recognition_rate']:.0%} | {_rate_and_error(C)}")
-        rows.append(f"| {condition} | " + " | ".join(cells) + " |")
+    def cells(methods):
+        if methods is None:
+            return ["–", "–"]
+        return [f"{methods['sift']['recognition_rate']:.0%}",
+                _rate_and_error(methods["combined"])]
+    rows = _vision_rows(records, conditions, cells)
     columns = ["condition"]
     for label, _ in records:
         columns += [f"sift, {label}", f"combined, {label}"]
@@ -478,16 +482,12 @@ def vision_target_only_table(results: Path) -> None:
     records, conditions = _vision_records(results, VISION_TARGET_ONLY)
     if not records:
         return
-    rows = []
-    for condition in conditions:
-        cells = []
-        for _, record in records:
-            methods = record["conditions"].get(condition, {}).get("methods")
-            for method in ("sift", "fpfh", "combined"):
-                cells.append("–" if methods is None else _rate_and_error(methods[method]))
-            cells.append("–" if methods is None else
-                         f"{methods['combined']['wrong_object_rate']:.0%}")
-        rows.append(f"| {condition} | " + " | ".join(cells) + " |")
+    def cells(methods):
+        if methods is None:
+            return ["–"] * 4
+        return ([_rate_and_error(methods[m]) for m in ("sift", "fpfh", "combined")]
+                + [f"{methods['combined']['wrong_object_rate']:.0%}"])
+    rows = _vision_rows(records, conditions, cells)
     columns = ["condition"]
     for label, _ in records:
         columns += [f"sift, {label}", "fpfh", "combined", "combined wrong"]
