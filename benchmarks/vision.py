@@ -119,7 +119,9 @@ from fusion_systems import hand  # noqa: E402
 from fusion_systems.cli.arguments import check_json_path  # noqa: E402
 from fusion_systems.contact_sensing.configs import (  # noqa: E402
     ARM_JOINT_ANGLE_NOISE_STD, JOINT_ANGLE_NOISE_STD, JOINT_OFFSET_ERROR_STD,
-    LINK_POSITION_ERROR_STD, KinematicErrorConfig)
+    LINK_POSITION_ERROR_STD, JointEncoderConfig, KinematicErrorConfig)
+from fusion_systems.contact_sensing.joint_encoders import \
+    measure_joint_state  # noqa: E402
 from fusion_systems.grasping.kinematics import HandArmKinematics  # noqa: E402
 from fusion_systems.metrics import transform_error  # noqa: E402
 from fusion_systems.objects import (OBJECT_NAMES, object_mesh,  # noqa: E402
@@ -281,14 +283,17 @@ class SelfFilter:
         k = self.kinematics
         self.surface = RobotSurface.of(k.plant, k.scene_graph, k.model,
                                        spacing=self.config.spacing, seed=seed)
-        arm = np.arange(len(hand.ALL_JOINTS)) < len(hand.ARM_JOINTS)
-        self.encoder_std = np.where(arm, ARM_JOINT_ANGLE_NOISE_STD, JOINT_ANGLE_NOISE_STD)
+        self.encoders = JointEncoderConfig(position_noise_std=JOINT_ANGLE_NOISE_STD,
+                                           arm_position_noise_std=ARM_JOINT_ANGLE_NOISE_STD)
 
     def __call__(self, depth, intrinsics, X_WC, q, rng) -> np.ndarray:
         """(H, W) bool: the robot's pixels, with the hand-arm at the true
         angles ``q`` as its encoders read them."""
         k = self.kinematics
-        k.plant.SetPositions(k.context, q + self.encoder_std * rng.standard_normal(len(q)))
+        n = len(q)
+        q_measured = measure_joint_state(np.concatenate([q, np.zeros(n)]), self.encoders,
+                                         n, rng, num_arm_positions=len(hand.ARM_JOINTS))[:n]
+        k.plant.SetPositions(k.context, q_measured)
         p_WR, n_WR = self.surface.in_world(k.plant, k.context)
         plane = fit_table_plane(depth, intrinsics,
                                 threshold=TrackerConfig().plane_threshold)

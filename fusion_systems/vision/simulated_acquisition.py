@@ -118,7 +118,6 @@ def acquire_object(name: str, *, views: int = 1,
     return dataclasses.replace(model, metadata=metadata), report
 
 
-
 def acquire_resting_poses(name: str, *, min_angle_deg: float = 75.0,
                           seed: int = 0, **kwargs
                           ) -> list[tuple[ObjectModel, AcquisitionReport]]:
