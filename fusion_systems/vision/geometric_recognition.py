@@ -66,8 +66,8 @@ from scipy.spatial import cKDTree
 from fusion_systems.model_store.record import ObjectModel
 from fusion_systems.vision.camera import CameraIntrinsics, depth_to_points
 from fusion_systems.vision.config import FpfhOptions, RecognitionOptions
-from fusion_systems.vision.geometry import (icp_point_to_plane, ransac_rigid,
-                                            voxel_downsample)
+from fusion_systems.vision.geometry import (icp_point_to_plane, nearest_rows,
+                                            ransac_rigid, voxel_downsample)
 from fusion_systems.vision.recognition import (MODEL_CACHE_SIZE, STATUS_OK,
                                                RecognitionResult,
                                                _lifted_features, _per_model,
@@ -158,14 +158,10 @@ def _matches(scene_features: np.ndarray, model: _ModelFeatures,
              mutual: bool) -> np.ndarray:
     """(M, 2) pairs (scene index, model index): each scene point's nearest
     model feature, only those that are each other's nearest if ``mutual``
-    (brute force: a k-d tree is slow in 33 dimensions; ``einsum`` without
-    BLAS keeps the sums' order fixed)."""
-    a, b = scene_features, model.features
-    squared = (np.einsum("nk,nk->n", a, a)[:, None] + np.einsum("mk,mk->m", b, b)
-               - 2.0 * np.einsum("nk,mk->nm", a, b))
-    to_model = np.argmin(squared, axis=1)
-    keep = (np.argmin(squared, axis=0)[to_model] == np.arange(len(a)) if mutual
-            else np.ones(len(a), bool))
+    (``geometry.nearest_rows``: exact, whatever BLAS does)."""
+    to_model, to_scene = nearest_rows(scene_features, model.features)
+    n = len(scene_features)
+    keep = to_scene[to_model] == np.arange(n) if mutual else np.ones(n, bool)
     return np.column_stack([np.flatnonzero(keep), to_model[keep]])
 
 

@@ -4,12 +4,15 @@ Open3D's RANSAC and ICP run on several threads and sum in whatever order the
 threads finish, so the same seed gave different poses under machine load.
 Everything here is numpy (element-wise arithmetic, ``einsum`` without BLAS,
 LAPACK on 3x3 and 6x6 systems) and ``cKDTree`` with one worker: the same
-inputs and seed give bit-identical outputs whatever the thread count.
+inputs and seed give bit-identical outputs whatever the thread count. The
+one BLAS product (``nearest_rows``) only proposes candidates that the
+fixed-order sums then decide between.
 """
 
 import cv2
 import numpy as np
 from scipy.spatial import cKDTree
+from threadpoolctl import threadpool_limits
 
 
 def kabsch(p_A: np.ndarray, p_B: np.ndarray) -> np.ndarray:
@@ -42,6 +45,85 @@ def kabsch(p_A: np.ndarray, p_B: np.ndarray) -> np.ndarray:
 def transform_points(T: np.ndarray, p: np.ndarray) -> np.ndarray:
     """T p for (4, 4) T and (N, 3) p, without BLAS."""
     return np.einsum("ij,nj->ni", T[:3, :3], p) + T[:3, 3]
+
+
+def _first_minima(rows, cols, approx, least, bound, exact) -> np.ndarray:
+    """For the candidate entries (``rows``, ``cols``, ``approx``) of a
+    matrix whose rows' least approximate values are ``least``: each row's
+    first column of least exact value (``exact(rows, cols)``). The
+    approximate values are within ``bound`` of the exact ones, so a row's
+    least exact value is among its entries within ``2 bound`` of
+    ``least``, and only those are computed exactly."""
+    close = approx <= least[rows] + 2.0 * bound
+    rows, cols = rows[close], cols[close]
+    # Per row, the least exact value, ties to the first column.
+    order = np.lexsort((cols, exact(rows, cols), rows))
+    first = np.ones(len(order), bool)
+    first[1:] = rows[order][1:] != rows[order][:-1]
+    return cols[order][first]
+
+
+# Rows of ``a`` per BLAS product in ``nearest_rows`` (a block and its
+# distances stay in the CPU's cache).
+_BLOCK_ROWS = 256
+
+
+def nearest_rows(a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Each row of ``a``'s nearest row of ``b`` and each row of ``b``'s
+    nearest row of ``a`` (squared Euclidean distance; ties to the first),
+    exactly as ``argmin`` along each axis of the squared distances summed
+    in fixed order, ``|a|^2 + |b|^2 - 2 a.b`` with ``einsum`` (no BLAS).
+
+    BLAS products, a block of ``a``'s rows at a time, propose the nearest
+    few, which is fast for descriptors in many dimensions (a k-d tree is
+    not); the fixed-order sums decide among them, so the answer is bit for
+    bit the same whatever BLAS, its kernels or its threads do.
+
+    Args:
+        a, b: (N, K) and (M, K) float arrays, N and M >= 1.
+
+    Returns:
+        ((N,) indices into ``b``, (M,) indices into ``a``).
+    """
+    a, b = np.asarray(a, float), np.asarray(b, float)
+    if a.ndim != 2 or b.ndim != 2 or a.shape[1] != b.shape[1] or not len(a) or not len(b):
+        raise ValueError(f"a and b must be non-empty (N, K) and (M, K) arrays, "
+                         f"got {a.shape} and {b.shape}")
+    norm_a, norm_b = np.einsum("nk,nk->n", a, a), np.einsum("mk,mk->m", b, b)
+    # A K-term dot product summed in any order is within about K eps
+    # |a||b| of the exact one (Higham 2002, Accuracy and Stability of
+    # Numerical Algorithms, section 3.1), and |a||b| <= (|a|^2 + |b|^2) / 2;
+    # the subtraction adds a few eps of the same scale: 8 (K + 4) eps is
+    # a wide margin.
+    bound = 8.0 * (a.shape[1] + 4) * np.finfo(float).eps * (norm_a.max() + norm_b.max())
+    row_least = np.empty(len(a))
+    col_least = np.full(len(b), np.inf)
+    row_candidates, col_candidates = [], []
+    # One thread: beside other work on a small machine, OpenBLAS's threads
+    # made FPFH recognition a third slower, not faster.
+    with threadpool_limits(1, user_api="blas"):
+        for start in range(0, len(a), _BLOCK_ROWS):
+            block = slice(start, start + _BLOCK_ROWS)
+            approx = a[block] @ b.T
+            approx *= -2.0
+            approx += norm_b
+            approx += norm_a[block, None]
+            row_least[block] = least = approx.min(axis=1)
+            i, j = np.nonzero(approx <= least[:, None] + 2.0 * bound)
+            row_candidates.append((i + start, j, approx[i, j]))
+            # Against the least so far, which only falls: what is dropped
+            # here is beyond the final least too.
+            col_least = np.minimum(col_least, approx.min(axis=0))
+            i, j = np.nonzero(approx <= col_least + 2.0 * bound)
+            col_candidates.append((j, i + start, approx[i, j]))
+
+    def exact(i, j):
+        return (norm_a[i] + norm_b[j]) - 2.0 * np.einsum("ik,ik->i", a[i], b[j])
+
+    rows = [np.concatenate(c) for c in zip(*row_candidates)]
+    cols = [np.concatenate(c) for c in zip(*col_candidates)]
+    return (_first_minima(*rows, row_least, bound, exact),
+            _first_minima(*cols, col_least, bound, lambda j, i: exact(i, j)))
 
 
 def ransac_rigid(p_A: np.ndarray, p_B: np.ndarray, *, threshold: float,
