@@ -43,10 +43,10 @@ test: setup
 	DRAKE_ALLOW_NETWORK=meshcat $(PY) -m pytest -q -ra -n auto --maxprocesses 4 --dist worksteal
 
 # Every number and figure README.md quotes, from the JSON these write (about
-# twenty-six hours on 2 cores: the three 50-trial can sweeps and the 25-trial
-# sweeps over the objects, plain, with the probe, with one model error in
-# the fit, with each sample's own, with the model's normal error and with
-# both, about one to two hours each, and the 6-trial sweep with the arm calibrated).
+# twenty-eight hours on 2 cores: the four 50-trial can sweeps, one with the
+# arm calibrated, and the 25-trial sweeps over the objects, plain, with the
+# probe, with one model error in the fit, with each sample's own, with the
+# model's normal error and with both, about one to two hours each).
 # README's tables say which of these made them.
 RUN := DRAKE_ALLOW_NETWORK=meshcat $(VENV)/bin/fusion-sim run
 # The oracle world's 12 N push at the can's top (README, "Tracking").
@@ -194,7 +194,7 @@ results: setup
 	DRAKE_ALLOW_NETWORK=meshcat $(VENV)/bin/fusion-sim sweep --objects can --trials 50 --scenario_text '{rectifier: {model_errors: true, model_normal_errors: true}}' --out $(RESULTS)/sweep_both_model_errors
 	DRAKE_ALLOW_NETWORK=meshcat $(VENV)/bin/fusion-sim sweep --objects can --trials 50 --scenario_text '{rectifier: {options: {revolution_turn_from_prior: true}}}' --out $(RESULTS)/sweep_revolution
 	DRAKE_ALLOW_NETWORK=meshcat $(VENV)/bin/fusion-sim sweep --objects can --trials 25 --scenario_text '{$(LATEST)}' --out $(RESULTS)/sweep_place_from_latest
-	DRAKE_ALLOW_NETWORK=meshcat $(VENV)/bin/fusion-sim sweep --objects can --trials 6 --scenario_text '{arm_calibration: {enabled: true}}' --out $(RESULTS)/sweep_arm_calibrated
+	DRAKE_ALLOW_NETWORK=meshcat $(VENV)/bin/fusion-sim sweep --objects can --trials 50 --scenario_text '{arm_calibration: {enabled: true}}' --out $(RESULTS)/sweep_arm_calibrated
 	$(RUN) --scenario_name Probe --out $(RESULTS)/probe
 	$(RUN) --scenario_name Ideal --scenario_text '{controller: {probe_finger: middle}, simulation_duration: 25.0}' --out $(RESULTS)/ideal_probe
 	DRAKE_ALLOW_NETWORK=meshcat $(PY) benchmarks/rectifier.py --objects can --trials 200 --fusion-trials 25 --cases paper_sim,scanned_5_contacts,scanned_3_contacts,large_error --solvers paper,fast,fast_prior,scipy_lm --json $(RESULTS)/rectifier.json
