@@ -17,8 +17,8 @@ def _brute_force(a, b):
 @pytest.mark.parametrize("case", range(60))
 def test_nearest_rows_are_the_brute_force_ones(case):
     rng = np.random.default_rng(case)
-    # Up to two blocks of rows and FPFH's 33 bins, at its scale (each
-    # histogram sums to 100).
+    # Up to three of nearest_rows' blocks of rows, and FPFH's 33 bins at
+    # its scale (each of its three histograms sums to 100).
     n, m = rng.integers(1, 600), rng.integers(1, 900)
     a, b = 100 * rng.random((n, 33)), 100 * rng.random((m, 33))
     if case % 3 == 0:  # repeated descriptors: exact ties

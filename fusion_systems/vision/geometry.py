@@ -99,8 +99,8 @@ def nearest_rows(a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     row_least = np.empty(len(a))
     col_least = np.full(len(b), np.inf)
     row_candidates, col_candidates = [], []
-    # One thread: beside other work on a small machine, OpenBLAS's threads
-    # made FPFH recognition a third slower, not faster.
+    # One thread: beside other work on a 2-core machine, OpenBLAS's two
+    # threads made FPFH's registration twice as slow (README, Vision).
     with threadpool_limits(1, user_api="blas"):
         for start in range(0, len(a), _BLOCK_ROWS):
             block = slice(start, start + _BLOCK_ROWS)
