@@ -51,7 +51,6 @@ the function.
 
 from __future__ import annotations
 
-import collections
 import dataclasses
 import time
 
@@ -68,8 +67,7 @@ from fusion_systems.vision.camera import CameraIntrinsics, depth_to_points
 from fusion_systems.vision.config import FpfhOptions, RecognitionOptions
 from fusion_systems.vision.geometry import (icp_point_to_plane, nearest_rows,
                                             ransac_rigid, voxel_downsample)
-from fusion_systems.vision.recognition import (MODEL_CACHE_SIZE, STATUS_OK,
-                                               RecognitionResult,
+from fusion_systems.vision.recognition import (STATUS_OK, RecognitionResult,
                                                _lifted_features, _per_model,
                                                _prepared, _ratio_matches,
                                                _rescue, _revolution, _success,
@@ -116,24 +114,16 @@ _MAX_WIDTH_RATIO = 1.5
 # ICP and the depth check.
 _REFINED = 3
 
-_FEATURES: "collections.OrderedDict[tuple, tuple]" = collections.OrderedDict()
-
-
 def _model_features(model: ObjectModel, options: FpfhOptions) -> _ModelFeatures:
     """The model's voxel-grid points and their FPFH features, computed once
-    per model and options."""
-    key = (id(model), dataclasses.astuple(options))
-    entry = _FEATURES.get(key)
-    if entry is None or entry[0] is not model:
-        points = voxel_downsample(model.points_O, options.voxel_m)
-        _, nearest = _surface_tree(model).query(points)
-        features = fpfh_features(points, model.normals_O[nearest], options)
+    per model and options (in ``recognition``'s per-model cache)."""
+    def make(m):
+        points = voxel_downsample(m.points_O, options.voxel_m)
+        _, nearest = _surface_tree(m).query(points)
+        features = fpfh_features(points, m.normals_O[nearest], options)
         diameter = float(np.linalg.norm(points.max(0) - points.min(0)))
-        entry = (model, _ModelFeatures(points, features, diameter))
-        _FEATURES[key] = entry
-        while len(_FEATURES) > MODEL_CACHE_SIZE:
-            _FEATURES.popitem(last=False)
-    return entry[1]
+        return _ModelFeatures(points, features, diameter)
+    return _per_model(model, ("fpfh", dataclasses.astuple(options)), make)
 
 
 def clusters(points: np.ndarray, options: FpfhOptions) -> list[np.ndarray]:

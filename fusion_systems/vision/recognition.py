@@ -570,10 +570,10 @@ def _refine(T: np.ndarray, model: ObjectModel, p_O: np.ndarray, p_C: np.ndarray,
 
 
 _SURFACES: "collections.OrderedDict[tuple, tuple]" = collections.OrderedDict()
-# Entries per model cache: each model keeps a few (its k-d tree, its turn
-# of revolution, ...), and a cache smaller than the database searched is
-# emptied by every frame (42 models of every resting pose in the vision
-# benchmark).
+# Entries in the per-model cache: each model keeps a few (its k-d tree,
+# its turn of revolution, its FPFH features, ...), and a cache smaller than
+# the database searched is emptied by every frame (42 models of every
+# resting pose in the vision benchmark).
 MODEL_CACHE_SIZE = 512
 
 
