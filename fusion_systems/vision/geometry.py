@@ -9,10 +9,12 @@ one BLAS product (``nearest_rows``) only proposes candidates that the
 fixed-order sums then decide between.
 """
 
+import functools
+
 import cv2
 import numpy as np
 from scipy.spatial import cKDTree
-from threadpoolctl import threadpool_limits
+from threadpoolctl import ThreadpoolController
 
 
 def kabsch(p_A: np.ndarray, p_B: np.ndarray) -> np.ndarray:
@@ -63,6 +65,13 @@ def _first_minima(rows, cols, approx, least, bound, exact) -> np.ndarray:
     return cols[order][first]
 
 
+@functools.cache
+def _blas() -> ThreadpoolController:
+    """The process's thread pools, found once (finding them takes
+    milliseconds, as long as a small product)."""
+    return ThreadpoolController()
+
+
 # Rows of ``a`` per BLAS product in ``nearest_rows`` (a block and its
 # distances stay in the CPU's cache).
 _BLOCK_ROWS = 256
@@ -101,20 +110,22 @@ def nearest_rows(a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     row_candidates, col_candidates = [], []
     # One thread: beside other work on a 2-core machine, OpenBLAS's two
     # threads made FPFH's registration twice as slow (README, Vision).
-    with threadpool_limits(1, user_api="blas"):
+    with _blas().limit(limits=1, user_api="blas"):
         for start in range(0, len(a), _BLOCK_ROWS):
             block = slice(start, start + _BLOCK_ROWS)
-            approx = a[block] @ b.T
-            approx *= -2.0
+            # -2 a: exact (a power of two), and one pass fewer than -2 (a b).
+            approx = (-2.0 * a[block]) @ b.T
             approx += norm_b
             approx += norm_a[block, None]
             row_least[block] = least = approx.min(axis=1)
-            i, j = np.nonzero(approx <= least[:, None] + 2.0 * bound)
+            # flatnonzero: np.nonzero of a 2-D mask is ten times slower.
+            i, j = np.divmod(np.flatnonzero(approx <= least[:, None] + 2.0 * bound),
+                             len(b))
             row_candidates.append((i + start, j, approx[i, j]))
             # Against the least so far, which only falls: what is dropped
             # here is beyond the final least too.
             col_least = np.minimum(col_least, approx.min(axis=0))
-            i, j = np.nonzero(approx <= col_least + 2.0 * bound)
+            i, j = np.divmod(np.flatnonzero(approx <= col_least + 2.0 * bound), len(b))
             col_candidates.append((j, i + start, approx[i, j]))
 
     def exact(i, j):
@@ -124,6 +135,20 @@ def nearest_rows(a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     cols = [np.concatenate(c) for c in zip(*col_candidates)]
     return (_first_minima(*rows, row_least, bound, exact),
             _first_minima(*cols, col_least, bound, lambda j, i: exact(i, j)))
+
+
+def _squared_distances(T: np.ndarray, p_A: np.ndarray, p_B: np.ndarray) -> np.ndarray:
+    """(H, N) |T[h] p_A[n] - p_B[n]|^2 for (H, 4, 4) T, element-wise: an
+    ``einsum`` over the hypotheses took 70 ms for 2000 of them on 200
+    points, this 11 ms. The terms are summed in the order that ``einsum``
+    summed them ((x + z) + y), so the hypotheses' inliers are bit for bit
+    what they were."""
+    R, x = T[:, :3, :3], p_A.T
+    moved = (R[:, :, 0, None] * x[0] + R[:, :, 2, None] * x[2]
+             + R[:, :, 1, None] * x[1]) + T[:, :3, 3, None]
+    moved -= p_B.T
+    moved *= moved
+    return (moved[:, 0] + moved[:, 1]) + moved[:, 2]
 
 
 def ransac_rigid(p_A: np.ndarray, p_B: np.ndarray, *, threshold: float,
@@ -168,8 +193,7 @@ def ransac_rigid(p_A: np.ndarray, p_B: np.ndarray, *, threshold: float,
     if len(draws) == 0:
         return np.eye(4), np.zeros(0, int)
     T = kabsch(p_A[draws], p_B[draws])
-    moved = np.einsum("hij,nj->hni", T[:, :3, :3], p_A) + T[:, None, :3, 3]
-    squared = np.sum((moved - p_B) ** 2, axis=2)
+    squared = _squared_distances(T, p_A, p_B)
     inlier = squared < threshold ** 2
     count = inlier.sum(axis=1)
     cost = np.where(inlier, squared, 0.0).sum(axis=1)
