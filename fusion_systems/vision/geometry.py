@@ -151,6 +151,24 @@ def _squared_distances(T: np.ndarray, p_A: np.ndarray, p_B: np.ndarray) -> np.nd
     return (moved[:, 0] + moved[:, 1]) + moved[:, 2]
 
 
+_EDGES = ((0, 1), (1, 2), (0, 2))
+
+
+def _edge_lengths(p: np.ndarray, draws: np.ndarray) -> np.ndarray:
+    """(H, 3) lengths of the edges of each drawn triple of points, the
+    squares summed in ``np.linalg.norm``'s order; looked up in the matrix
+    of every pair's distance when it has fewer entries than the draws'
+    edges (FPFH's hundred-odd matches against 40,000 triples: ten times
+    faster than the differences of the draws)."""
+    if len(p) ** 2 <= len(_EDGES) * len(draws):
+        x = p[:, None, :] - p[None, :, :]
+        x *= x
+        distance = np.sqrt((x[..., 0] + x[..., 1]) + x[..., 2])
+        return np.stack([distance[draws[:, i], draws[:, j]] for i, j in _EDGES], axis=1)
+    return np.stack([np.linalg.norm(p[draws[:, i]] - p[draws[:, j]], axis=1)
+                     for i, j in _EDGES], axis=1)
+
+
 def ransac_rigid(p_A: np.ndarray, p_B: np.ndarray, *, threshold: float,
                  iterations: int, rng: np.random.Generator,
                  edge_tolerance: float | None = None
@@ -182,11 +200,7 @@ def ransac_rigid(p_A: np.ndarray, p_B: np.ndarray, *, threshold: float,
                 & (draws[:, 0] != draws[:, 2]))
     draws = draws[distinct]
     if edge_tolerance is not None:
-        edges = [(0, 1), (1, 2), (0, 2)]
-        length_A = np.stack([np.linalg.norm(p_A[draws[:, i]] - p_A[draws[:, j]], axis=1)
-                             for i, j in edges], axis=1)
-        length_B = np.stack([np.linalg.norm(p_B[draws[:, i]] - p_B[draws[:, j]], axis=1)
-                             for i, j in edges], axis=1)
+        length_A, length_B = _edge_lengths(p_A, draws), _edge_lengths(p_B, draws)
         agree = np.all(np.abs(length_A - length_B)
                        <= edge_tolerance * np.maximum(length_A, length_B), axis=1)
         draws = draws[agree][:iterations]
@@ -248,8 +262,19 @@ def fit_plane(points: np.ndarray, *, threshold: float, iterations: int,
 def voxel_downsample(points: np.ndarray, voxel: float) -> np.ndarray:
     """The mean point of every occupied voxel, in voxel index order."""
     key = np.floor(np.asarray(points, float) / voxel).astype(np.int64)
-    _, group, count = np.unique(key, axis=0, return_inverse=True,
-                                return_counts=True)
+    if not len(key):
+        return np.zeros((0, 3))
+    low = key.min(axis=0)
+    span = key.max(axis=0) - low + 1
+    if np.prod(span.astype(float)) < 2.0 ** 62:
+        # One integer per voxel, in the same (x, y, z) order: np.unique of
+        # rows sorts seven times slower.
+        key = ((key[:, 0] - low[0]) * span[1] + (key[:, 1] - low[1])) * span[2] \
+            + (key[:, 2] - low[2])
+        _, group, count = np.unique(key, return_inverse=True, return_counts=True)
+    else:
+        _, group, count = np.unique(key, axis=0, return_inverse=True,
+                                    return_counts=True)
     group = group.ravel()
     total = np.zeros((len(count), 3))
     np.add.at(total, group, points)
