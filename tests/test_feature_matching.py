@@ -31,6 +31,23 @@ def test_nearest_rows_are_the_brute_force_ones(case):
     np.testing.assert_array_equal(to_a, expected_to_a)
 
 
+@pytest.mark.parametrize("case", range(12))
+def test_nearest_rows_tell_apart_neighbours_at_any_scale(case):
+    # Neighbours 1e-9 apart (their squared distances differ by about the
+    # BLAS products' rounding), at scales from 1e-30 to 1e30: the
+    # fixed-order sums still decide.
+    rng = np.random.default_rng(100 + case)
+    scale = 10.0 ** [-30, 0, 30][case % 3]
+    b = 100 * rng.random((300, 33))
+    b[1::2] = b[0::2] + 1e-9 * rng.standard_normal((150, 33))
+    a = b[rng.integers(0, 300, 200)] + 1e-9 * rng.standard_normal((200, 33))
+    a, b = scale * a, scale * b
+    to_b, to_a = nearest_rows(a, b)
+    expected_to_b, expected_to_a = _brute_force(a, b)
+    np.testing.assert_array_equal(to_b, expected_to_b)
+    np.testing.assert_array_equal(to_a, expected_to_a)
+
+
 def test_nearest_rows_refuses_mismatched_or_empty_inputs():
     with pytest.raises(ValueError, match=r"\(N, K\) and \(M, K\)"):
         nearest_rows(np.zeros((3, 33)), np.zeros((4, 32)))
