@@ -195,6 +195,7 @@ results: setup
 	DRAKE_ALLOW_NETWORK=meshcat $(VENV)/bin/fusion-sim sweep --objects can --trials 50 --scenario_text '{rectifier: {options: {revolution_turn_from_prior: true}}}' --out $(RESULTS)/sweep_revolution
 	DRAKE_ALLOW_NETWORK=meshcat $(VENV)/bin/fusion-sim sweep --objects can --trials 25 --scenario_text '{$(LATEST)}' --out $(RESULTS)/sweep_place_from_latest
 	DRAKE_ALLOW_NETWORK=meshcat $(VENV)/bin/fusion-sim sweep --objects can --trials 50 --scenario_text '{arm_calibration: {enabled: true}}' --out $(RESULTS)/sweep_arm_calibrated
+	DRAKE_ALLOW_NETWORK=meshcat $(VENV)/bin/fusion-sim sweep --objects can --trials 10 --scenario_text '{arm_calibration: {enabled: true}, vision: {recognition: {method: combined}}}' --out $(RESULTS)/sweep_combined_first10
 	for s in 5 28 32; do DRAKE_ALLOW_NETWORK=meshcat $(VENV)/bin/fusion-sim sweep --objects can --trials 1 --first_seed $$s --scenario_text '{arm_calibration: {enabled: true}, vision: {recognition: {method: combined}}}' --out $(RESULTS)/sweep_combined_seed_$$s; done
 	$(RUN) --scenario_name Probe --out $(RESULTS)/probe
 	$(RUN) --scenario_name Ideal --scenario_text '{controller: {probe_finger: middle}, simulation_duration: 25.0}' --out $(RESULTS)/ideal_probe
