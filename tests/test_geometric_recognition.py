@@ -11,6 +11,7 @@ from pydrake.math import RigidTransform, RollPitchYaw
 from conftest import needs_shared_data
 from fusion_systems.metrics import transform_error
 from fusion_systems.objects import object_mesh
+from fusion_systems.vision import recognition
 from fusion_systems.vision.config import FpfhOptions, RecognitionOptions
 from fusion_systems.vision.depth_noise import add_depth_noise
 from fusion_systems.vision.geometric_recognition import (RECOGNISERS,
@@ -88,6 +89,34 @@ def test_combined_falls_back_on_geometry_when_texture_fails(models, box_view):
                                   X_WC=view.X_WC, options=dataclasses.replace(options))
     assert textured.success and not any(k.startswith("fpfh_") for k in textured.times_s)
 
+
+
+def test_combined_finds_the_mask_and_the_features_once(models, box_view, monkeypatch):
+    """The fallback with the texture check reuses the table mask and the SIFT
+    features the first recogniser computed, and poses as FPFH alone does."""
+    view, depth = box_view
+    grey = np.full_like(view.rgb, 128)
+    options = RecognitionOptions(fpfh=FpfhOptions(texture_check=True))
+    alone = recognise_geometric(grey, depth, view.intrinsics, models,
+                                X_WC=view.X_WC, options=options)
+    calls = {"mask": 0, "features": 0}
+
+    def counted(name, function):
+        def wrapper(*args, **kwargs):
+            calls[name] += 1
+            return function(*args, **kwargs)
+        return wrapper
+
+    monkeypatch.setattr(recognition, "table_free_mask",
+                        counted("mask", recognition.table_free_mask))
+    monkeypatch.setattr(recognition, "_lifted_features",
+                        counted("features", recognition._lifted_features))
+    result = recognise_combined(grey, depth, view.intrinsics, models,
+                                X_WC=view.X_WC, options=options)
+    assert calls == {"mask": 1, "features": 1}
+    assert "fpfh_texture_check" in result.times_s
+    assert result.model_name == alone.model_name == BOX
+    np.testing.assert_array_equal(result.X_WO.GetAsMatrix4(), alone.X_WO.GetAsMatrix4())
 
 @needs_shared_data
 def test_similar_cans_are_told_apart_by_size():

@@ -68,8 +68,8 @@ from fusion_systems.vision.config import FpfhOptions, RecognitionOptions
 from fusion_systems.vision.geometry import (icp_point_to_plane, nearest_rows,
                                             ransac_rigid, voxel_downsample)
 from fusion_systems.vision.recognition import (STATUS_OK, RecognitionResult,
-                                               _lifted_features, _per_model,
-                                               _prepared, _ratio_matches,
+                                               _Frame, _per_model, _prepared,
+                                               _ratio_matches, _recognise,
                                                _rescue, _revolution, _success,
                                                _surface_tree,
                                                check_feature_settings,
@@ -170,8 +170,16 @@ def recognise_geometric(rgb: np.ndarray, depth: np.ndarray,
     ``icp_fitness`` the winner's ICP, ``depth_fitness`` its
     ``depth_consistency``.
     """
-    options, rgb, depth, mask, times = _prepared(rgb, depth, intrinsics,
-                                                 models, options)
+    return _recognise_geometric(_prepared(rgb, depth, intrinsics, models, options),
+                                models, X_WC)
+
+
+def _recognise_geometric(frame: _Frame, models: list[ObjectModel],
+                         X_WC: RigidTransform) -> RecognitionResult:
+    """``recognise_geometric`` on a prepared frame."""
+    options, depth, mask, intrinsics = (frame.options, frame.depth, frame.mask,
+                                        frame.intrinsics)
+    times = frame.times()
     fpfh = options.fpfh
     if fpfh.texture_check:
         check_feature_settings(models, options)
@@ -242,7 +250,7 @@ def recognise_geometric(rgb: np.ndarray, depth: np.ndarray,
                                  model_name=model.name, **stages, **common)
     if fpfh.texture_check:
         start = time.perf_counter()
-        checked = _texture_checked(T, model, rgb, depth, mask, intrinsics, options)
+        checked = _texture_checked(T, model, frame)
         times["texture_check"] = time.perf_counter() - start
         if checked is not None:
             T, refit = checked
@@ -284,13 +292,12 @@ def _look_alikes(model: ObjectModel) -> list[np.ndarray]:
     return _per_model(model, "look_alikes", make)
 
 
-def _texture_checked(T: np.ndarray, model: ObjectModel, rgb: np.ndarray,
-                     depth: np.ndarray, mask: np.ndarray,
-                     intrinsics: CameraIntrinsics, options: RecognitionOptions):
+def _texture_checked(T: np.ndarray, model: ObjectModel, frame: _Frame):
     """Stage 5: (X_CO 4x4, stage fields) of the look-alike of ``T`` that the
     image's SIFT matches to ``model`` support, refit by the SIFT
     pipeline's rescue; None when the texture does not confirm one."""
-    descriptors, p_CK = _lifted_features(rgb, depth, mask, intrinsics, options)
+    options = frame.options
+    descriptors, p_CK = frame.lifted_features()
     if len(descriptors) < options.rescue_min_inliers:
         return None
     pairs = _ratio_matches(descriptors, [model], options)[model.name]
@@ -304,7 +311,8 @@ def _texture_checked(T: np.ndarray, model: ObjectModel, rgb: np.ndarray,
             best, agree = X, close
     if len(agree) < options.rescue_min_inliers:
         return None
-    return _rescue(best, model, p_O, p_C, agree, depth, mask, intrinsics, options)
+    return _rescue(best, model, p_O, p_C, agree, frame.depth, frame.mask,
+                   frame.intrinsics, options)
 
 
 def recognise_combined(rgb: np.ndarray, depth: np.ndarray,
@@ -314,12 +322,13 @@ def recognise_combined(rgb: np.ndarray, depth: np.ndarray,
                        ) -> RecognitionResult:
     """``recognition.recognise`` (texture), and when it fails
     ``recognise_geometric`` (shape), whose stage times add to the first's
-    (``times_s`` keys of the fallback are prefixed ``fpfh_``)."""
-    first = recognise(rgb, depth, intrinsics, models, X_WC=X_WC, options=options)
+    (``times_s`` keys of the fallback are prefixed ``fpfh_``). The two
+    share the frame's table mask and SIFT features, computed once."""
+    frame = _prepared(rgb, depth, intrinsics, models, options)
+    first = _recognise(frame, models, X_WC)
     if first.success:
         return first
-    second = recognise_geometric(rgb, depth, intrinsics, models, X_WC=X_WC,
-                                 options=options)
+    second = _recognise_geometric(frame, models, X_WC)
     times = dict(first.times_s, **{f"fpfh_{k}": v for k, v in second.times_s.items()})
     status = (second.status if second.success
               else f"sift: {first.status}; fpfh: {second.status}")

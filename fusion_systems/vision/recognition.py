@@ -373,17 +373,46 @@ def _check_models(models) -> None:
         raise ValueError(f"models must have distinct names, got {names}")
 
 
-def _prepared(rgb, depth, intrinsics, models, options):
-    """What every recogniser starts from: the options (defaults if None),
-    the checked images and models, and the table-free mask with its time
-    (``{"roi": s}``)."""
+@dataclasses.dataclass
+class _Frame:
+    """What every recogniser starts from (``_prepared``): the options, the
+    checked images, the table-free mask, and the mask's SIFT features
+    lifted to 3D, extracted when first asked for. ``recognise_combined``
+    hands one frame to both its recognisers, so neither is computed
+    twice."""
+
+    options: RecognitionOptions
+    rgb: np.ndarray
+    depth: np.ndarray
+    intrinsics: CameraIntrinsics
+    mask: np.ndarray
+    mask_s: float
+    features: tuple | None = None
+
+    def times(self) -> dict:
+        """A recogniser's stage times to start from: ``{"roi": s}``, the
+        mask's time for the first to ask and 0 after."""
+        s, self.mask_s = self.mask_s, 0.0
+        return {"roi": s}
+
+    def lifted_features(self) -> tuple[np.ndarray, np.ndarray]:
+        """``_lifted_features`` of the frame, extracted once."""
+        if self.features is None:
+            self.features = _lifted_features(self.rgb, self.depth, self.mask,
+                                             self.intrinsics, self.options)
+        return self.features
+
+
+def _prepared(rgb, depth, intrinsics, models, options) -> _Frame:
+    """The ``_Frame`` of the images, with the options (defaults if None);
+    raises ValueError on malformed images or models."""
     options = RecognitionOptions() if options is None else dataclasses.replace(options)
     rgb, depth = _validate(rgb, depth, intrinsics)
     _check_models(models)
     start = time.perf_counter()
     mask = table_free_mask(depth, intrinsics, plane_threshold=options.plane_threshold,
                            above_plane=options.above_plane, seed=options.seed)
-    return options, rgb, depth, mask, {"roi": time.perf_counter() - start}
+    return _Frame(options, rgb, depth, intrinsics, mask, time.perf_counter() - start)
 
 
 def _best_model(models, pairs, matches, p_CK, options):
@@ -445,14 +474,22 @@ def recognise(rgb: np.ndarray, depth: np.ndarray, intrinsics: CameraIntrinsics,
             model whose features were not extracted as
             ``options.equalise_brightness`` says.
     """
-    options, rgb, depth, mask, times = _prepared(rgb, depth, intrinsics,
-                                                 models, options)
+    return _recognise(_prepared(rgb, depth, intrinsics, models, options),
+                      models, X_WC)
+
+
+def _recognise(frame: _Frame, models: list[ObjectModel],
+               X_WC: RigidTransform) -> RecognitionResult:
+    """``recognise`` on a prepared frame."""
+    options, depth, mask, intrinsics = (frame.options, frame.depth, frame.mask,
+                                        frame.intrinsics)
+    times = frame.times()
     check_feature_settings(models, options)
     if not mask.any():
         return RecognitionResult(status="no depth", times_s=times)
 
     start = time.perf_counter()
-    descriptors, p_CK = _lifted_features(rgb, depth, mask, intrinsics, options)
+    descriptors, p_CK = frame.lifted_features()
     times["sift"] = time.perf_counter() - start
     if len(descriptors) < options.min_matches:
         return RecognitionResult(status="no features", n_features=len(descriptors),
