@@ -158,8 +158,8 @@ def _edge_lengths(p: np.ndarray, draws: np.ndarray) -> np.ndarray:
     """(H, 3) lengths of the edges of each drawn triple of points, the
     squares summed in ``np.linalg.norm``'s order; looked up in the matrix
     of every pair's distance when it has fewer entries than the draws'
-    edges (FPFH's hundred-odd matches against 40,000 triples: ten times
-    faster than the differences of the draws)."""
+    edges (FPFH's 11-205 matches against 40,000 triples: five to ten
+    times faster than the differences of the draws)."""
     if len(p) ** 2 <= len(_EDGES) * len(draws):
         x = p[:, None, :] - p[None, :, :]
         x *= x
