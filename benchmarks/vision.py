@@ -143,8 +143,8 @@ from fusion_systems.vision.scene import HAND_ARM_NAME, render_scene  # noqa: E40
 from fusion_systems.vision.self_filter import (RobotSurface,  # noqa: E402
                                                SelfFilterConfig, robot_pixels)
 from fusion_systems.vision.simulated_acquisition import (  # noqa: E402
-    DEFAULT_X_WB_ACQUISITION, acquire_object, acquire_resting_poses,
-    acquisition_camera_poses)
+    CARRIED_VIEW_ERROR, DEFAULT_X_WB_ACQUISITION, acquire_object,
+    acquire_resting_poses, acquisition_camera_poses)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -182,9 +182,6 @@ CONDITIONS = {
 METHODS = ("sift", "fpfh", "combined")
 SYMMETRIC = {"can"}
 MISCALIBRATION = (0.02, np.radians(2.0))
-# Relative pose error of the multi-view acquisition's other camera poses (a
-# robot-carried camera's kinematics: millimetres, half a degree).
-VIEW_ERROR = (0.005, np.radians(0.5))
 # A pose is on an object when it carries the object's centre within this.
 ON_OBJECT_M = 0.03
 LIGHT_RIGS = 4
@@ -199,11 +196,12 @@ def acquired_models(names, views: int, X_WC_true, X_WC_believed, seed: int,
     from ``views`` views (``vision.simulated_acquisition``), or with
     ``resting`` one per distinct resting pose there; the first view's
     camera pose is the believed one, the others' the truth off by
-    VIEW_ERROR; ``config``: the acquisition's options."""
+    ``CARRIED_VIEW_ERROR`` (the arm's kinematics); ``config``: the
+    acquisition's options."""
     true = acquisition_camera_poses(X_WC_true, DEFAULT_X_WB_ACQUISITION.translation(),
                                     views)
     believed = [X_WC_believed] + [
-        inject_calibration_error(X, *VIEW_ERROR, seed=seed + k)
+        inject_calibration_error(X, *CARRIED_VIEW_ERROR, seed=seed + k)
         for k, X in enumerate(true[1:], start=1)]
     common = dict(views=views, X_WC_believed=believed, colour_noise=colour_noise,
                   config=config, seed=seed)

@@ -83,7 +83,7 @@ from fusion_systems.vision.camera import CameraIntrinsics, camera_X_WC
 from fusion_systems.vision.config import AcquisitionConfig
 from fusion_systems.vision.reference_model import build_reference_model
 from fusion_systems.vision.simulated_acquisition import (
-    acquire_object, acquisition_camera_poses)
+    acquire_object, acquisition_camera_poses, carried_camera_beliefs)
 from fusion_systems.visualization.meshcat_estimates import (
     AddPointCloud, EstimateVisualizer)
 from fusion_systems.visualization.timeseries import TrialLogger
@@ -255,9 +255,11 @@ def _AcquireModel(scenario: Scenario, X_WC_believed: RigidTransform,
     """The model the robot acquires with its camera before the trial: the
     object alone on the table at its acquisition pose, seen through the
     robot's believed camera pose(s) and the depth noise. With K views the
-    camera is carried around the object; its calibration error (camera
-    frame) is the same in every view. Each of ``vision.more_cameras`` (its
-    believed pose in ``more_X_WC_believed``) adds its own view."""
+    robot carries the camera round the object: every view is seen through
+    the first one's calibration, moved as the camera moved, with the arm's
+    kinematic error (``carried_camera_beliefs``). Each of
+    ``vision.more_cameras`` (its believed pose in ``more_X_WC_believed``)
+    adds its own view."""
     source = scenario.vision.model
     camera = scenario.cameras[scenario.vision.camera]
     X_WC_true = camera_X_WC(camera)
@@ -265,7 +267,8 @@ def _AcquireModel(scenario: Scenario, X_WC_believed: RigidTransform,
     X_WB = source.X_WO_acquisition.GetDeterministicValue()
     views = acquisition_camera_poses(X_WC_true, X_WB.translation(),
                                      source.views)
-    believed = [X @ X_CtrueCbelieved for X in views]
+    believed = carried_camera_beliefs(views[0] @ X_CtrueCbelieved, views,
+                                      seed=scenario.random_seed)
     for name in scenario.vision.more_cameras:
         views.append(camera_X_WC(scenario.cameras[name]))
         believed.append(more_X_WC_believed[name])

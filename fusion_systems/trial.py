@@ -32,10 +32,12 @@ from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
 
 from fusion_systems.grasping.phases import CARRIED, HOLDING, Phase, placing_phase
 from fusion_systems.metrics import add, add_s, pose_errors, poses_from_rows
+from fusion_systems.objects import object_surface_points
 from fusion_systems.pose_fitting import model_index
 from fusion_systems.scenario import Scenario
 from fusion_systems.station import FusionStationHandles, MakeFusionStation
 from fusion_systems.systems.pose_rectifier import NO_ESTIMATE
+from fusion_systems.vision.acquisition import chamfer_distance_mm
 from fusion_systems.tracking.scoring import (disturbance_windows,
                                              in_hand_motion, tracking_scores)
 from fusion_systems.visualization.plots import (plot_contact_distances,
@@ -221,6 +223,18 @@ def _probe_record(memory, log: TrialLog) -> dict | None:
     return {**memory.probe, "object_moved_mm": round(1e3 * float(moved), 3)}
 
 
+def _model_error(handles, name: str) -> dict:
+    """The estimators' model of the object ``name`` against its true
+    surface (scoring: the exact mesh, through the acquisition's true X_BO):
+    Chamfer distance, and how many views an acquired model was built from
+    (the first and those registered; None for other models)."""
+    model = handles.vision_model
+    truth_B, _ = object_surface_points(name, 20000)
+    points_B = handles.X_BO.multiply(model.points_O.T).T
+    return {"chamfer_mm": round(chamfer_distance_mm(points_B, truth_B), 3),
+            "views_used": model.metadata.get("views_used")}
+
+
 def _summary(scenario: Scenario, scenario_name: str, diagram, context,
              handles, log: TrialLog, errors: dict, errors_in_palm: dict) -> dict:
     i = _placing_index(log, placing_phase(scenario.controller))
@@ -248,6 +262,7 @@ def _summary(scenario: Scenario, scenario_name: str, diagram, context,
         "seed": scenario.random_seed,
         "object": scenario.object.name,
         "vision_model": handles.vision_model_description,
+        "vision_model_error": _model_error(handles, scenario.object.name),
         "success": success,
         "placement_error_mm": round(1e3 * placed["error_m"], 2),
         "vision_error": at_placing("vision"),

@@ -40,6 +40,10 @@ def test_realistic_default_places_the_can_and_touch_helps():
     summary = run_trial(load_scenario(scenario_name="Default"),
                         scenario_name="Default").summary
     assert summary["vision_model"].startswith("acquired")
+    # The one-view model's own error, scored against the exact surface:
+    # half a 1.25 mm voxel and the Kinect's noise (measured 0.94 mm).
+    assert summary["vision_model_error"]["views_used"] == 1
+    assert 0.3 < summary["vision_model_error"]["chamfer_mm"] < 2.0
     assert summary["final_phase"] == "done", summary["controller_status"]
     assert summary["placement_plan"] == PLACE_PLANS[0]   # latched at transport
     assert summary["placement_error_mm"] < 10.0, summary

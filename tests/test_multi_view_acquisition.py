@@ -10,16 +10,16 @@ from fusion_systems.objects import object_surface_points
 from fusion_systems.vision.acquisition import chamfer_distance_mm
 from fusion_systems.vision.calibration import inject_calibration_error
 from fusion_systems.vision.camera import default_X_WC
+from fusion_systems.vision.config import AcquisitionConfig
 from fusion_systems.vision.depth_noise import add_depth_noise
 from fusion_systems.vision.recognition import recognise
 from fusion_systems.vision.scene import render_scene
 from fusion_systems.vision.simulated_acquisition import (
-    DEFAULT_X_WB_ACQUISITION, acquire_object, acquire_resting_poses,
-    acquisition_camera_poses)
+    CARRIED_VIEW_ERROR as VIEW_ERROR, DEFAULT_X_WB_ACQUISITION, acquire_object,
+    acquire_resting_poses, acquisition_camera_poses, carried_camera_beliefs)
 
-# Relative pose error between the acquisition views: a few millimetres and
-# half a degree, as a robot-carried camera's forward kinematics gives.
-VIEW_ERROR = (0.005, np.radians(0.5))
+# The Sweep scenario's largest calibration errors: 4.5 cm and 1.5 deg.
+LARGE_ERROR = (0.045, np.radians(1.5))
 
 
 def believed(views, error=(0.0, 0.0)):
@@ -115,6 +115,59 @@ def test_a_view_too_far_off_to_register_is_left_out():
     np.testing.assert_array_equal(two.points_O, one.points_O)
     height = two.points_O[:, 2].max() - two.points_O[:, 2].min()
     assert height == pytest.approx(0.115, abs=0.005)
+
+
+def true_poses(views=4):
+    return acquisition_camera_poses(default_X_WC(),
+                                    DEFAULT_X_WB_ACQUISITION.translation(), views)
+
+
+def test_a_carried_camera_shares_the_first_views_error():
+    """The robot carries its camera round the object: each later view is the
+    first view's belief moved as the camera truly moved, off by the arm's
+    kinematic error alone (CARRIED_VIEW_ERROR), whatever the calibration's."""
+    true = true_poses()
+    first = inject_calibration_error(true[0], *LARGE_ERROR, seed=6)
+    believed = carried_camera_beliefs(first, true, seed=6)
+    assert believed[0] is first and len(believed) == 4
+    for X_true, X_believed in zip(true[1:], believed[1:]):
+        moved = first @ true[0].inverse() @ X_true
+        assert np.linalg.norm(X_believed.translation() - moved.translation()) \
+            == pytest.approx(VIEW_ERROR[0])
+        assert (moved.rotation().inverse() @ X_believed.rotation()).ToAngleAxis(
+            ).angle() == pytest.approx(VIEW_ERROR[1])
+    model, report = acquire_object("can", views=4, X_WC_believed=believed)
+    # The views beside the first are registered (the one opposite, which
+    # barely overlaps them, may not be) and the model keeps the can's
+    # 115 x 66 mm. ICP does not take the arm's 5 mm out: over six error
+    # draws the four-view can is 1.3-3.3 mm (Chamfer) off the truth, the
+    # one-view can 0.9 mm; measured 3.3 mm here.
+    assert report.views[1].registration_accepted
+    assert report.views[3].registration_accepted
+    extent = model.points_O.max(axis=0) - model.points_O.min(axis=0)
+    np.testing.assert_allclose(extent, [0.066, 0.066, 0.115], atol=0.006)
+    assert chamfer_to_truth("can", model) < 4.0
+
+
+def test_views_that_would_carve_the_can_away_are_left_out():
+    """4.5 cm and 1.5 deg of error in each view's own camera frame (a
+    hand-eye error, not a calibration the views share) put the views 5-9 cm
+    apart. ICP pairs their tables and keeps corrections that carve the can
+    down to a fraction of itself; the views contradict the first, and the
+    model is the first view's alone."""
+    X_WC = true_poses()
+    E = X_WC[0].inverse() @ inject_calibration_error(X_WC[0], *LARGE_ERROR, seed=6)
+    hand_eye = [X @ E for X in X_WC]
+    one, _ = acquire_object("can", X_WC_believed=hand_eye[:1])
+    guarded, report = acquire_object("can", views=4, X_WC_believed=hand_eye)
+    assert all(v.registration_contradiction > 0.5 and not v.registration_accepted
+               for v in report.views[1:])
+    np.testing.assert_array_equal(guarded.points_O, one.points_O)
+    # Without the guard (every registration ICP keeps is carved with).
+    carved, _ = acquire_object(
+        "can", views=4, X_WC_believed=hand_eye,
+        config=AcquisitionConfig(registration_max_contradiction=1.0))
+    assert len(carved.points_O) < 0.25 * len(one.points_O)
 
 
 def test_can_acquired_in_each_resting_pose():

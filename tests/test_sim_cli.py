@@ -18,7 +18,8 @@ from fusion_systems.sweep import sweep_summary
 SUMMARY_KEYS = {"scenario", "seed", "success", "placement_error_mm",
                 "vision_error", "fused_error", "mean_contact_distance_mm",
                 "rectifier", "sim_seconds", "vision_model", "hold",
-                "hold_in_palm", "vision_status", "vision_first_estimate_s"}
+                "hold_in_palm", "vision_status", "vision_first_estimate_s",
+                "vision_model_error"}
 TIMING_KEYS = {"wall_seconds", "cpu_seconds", "real_time_factor",
                "build_seconds", "rectifier_median_time_ms"}
 ERROR_KEYS = {"translation_mm", "rotation_deg", "add_mm", "add_s_mm"}

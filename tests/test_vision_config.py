@@ -44,6 +44,7 @@ def test_nested_yaml_and_validation_of_loaded_values():
     (RecognitionOptions, "min_inliers", 2),
     (DepthNoiseConfig, "edge_dropout_probability", 1.5),
     (AcquisitionConfig, "registration_min_fitness", 2.0),
+    (AcquisitionConfig, "registration_max_contradiction", -0.1),
     (AcquisitionConfig, "seed_px", [1]),
     (VisionPoseEstimatorConfig, "calibration_sigma_m", -0.01),
     (VisionPoseEstimatorConfig, "period", 0.0),

@@ -132,6 +132,11 @@ class ViewReport:
             points the registration paired and their RMS distance (nan for
             the first view or when not registered).
         registration_accepted: whether the correction was kept.
+        registration_contradiction: how much the registered view and the
+            views registered before it contradict each other (the larger of
+            the share of its object points that one of them shows to be
+            free space and the share of theirs that it shows free; nan for
+            the first view or when no registration paired enough points).
         n_valid_pixels, n_table_inliers, n_clusters, n_cluster_points,
         n_mask_depth, n_mask_refined, n_inpainted, n_voxels_carved,
         n_keypoints: the view's counts (pixels, points, voxels).
@@ -143,6 +148,7 @@ class ViewReport:
     registration_fitness: float
     registration_rms_m: float
     registration_accepted: bool
+    registration_contradiction: float
     n_valid_pixels: int
     n_table_inliers: int
     n_clusters: int
@@ -369,32 +375,52 @@ def _extrude(p_T: np.ndarray, v: float):
     return np.arange(shape[2])[None, None, :] <= top[:, :, None], low
 
 
-def _carve(occupied: np.ndarray, low: np.ndarray, X_CT: RigidTransform,
-           view: "_Segmented", config: AcquisitionConfig) -> int:
-    """Removes from ``occupied`` (in place) the voxels one view shows to be
-    free space; returns how many."""
-    v = config.voxel_size_m
+def _free_space(X_CA: RigidTransform, p_A: np.ndarray, view: "_Segmented",
+                tolerance: float, margin_m: float = 0.0,
+                outside_px: np.ndarray | None = None) -> np.ndarray:
+    """Whether ``view`` shows each point ``p_A`` (in A, ``X_CA`` the view's
+    camera in A) to be free space: inside the silhouette, in front of the
+    measured depth by more than ``tolerance``; outside it, where the ray
+    sees past the point or has no depth.  With ``margin_m`` > 0 (and
+    ``outside_px``, each pixel's distance to the silhouette), only points
+    farther than that outside the silhouette or in front of the depth
+    count.  Points outside the image: False."""
     intrinsics, mask = view.intrinsics, view.mask
-    idx = np.argwhere(occupied)
-    centres_T = low + (idx + 0.5) * v
-    u, vv, z = _project(intrinsics, _transform(X_CT, centres_T))
+    u, vv, z = _project(intrinsics, _transform(X_CA, p_A))
     col, row = np.rint(u).astype(int), np.rint(vv).astype(int)
     inside = ((z > 0) & (col >= 0) & (col < intrinsics.width)
               & (row >= 0) & (row < intrinsics.height))
     row_i, col_i = row[inside], col[inside]
-    tolerance = (1.5 * v if config.carve_tolerance_m is None
-                 else config.carve_tolerance_m)
     in_silhouette = mask[row_i, col_i]
+    if margin_m > 0:
+        in_silhouette |= (outside_px[row_i, col_i]
+                          <= intrinsics.fx * margin_m / z[inside])
+        tolerance = max(tolerance, margin_m)
     measured = np.where(in_silhouette, view.depth_in_mask[row_i, col_i],
                         view.depth[row_i, col_i])
     measured_ok = np.isfinite(measured) & (measured > 0)
-    free = np.zeros(len(idx), bool)
+    free = np.zeros(len(p_A), bool)
     # Outside the silhouette the ray sees past the object (or has no depth,
-    # which on a table means an edge): the voxel is empty unless something
+    # which on a table means an edge): the point is free unless something
     # nearer than it occludes it.
     free[inside] = np.where(
         in_silhouette, measured_ok & (z[inside] < measured - tolerance),
         ~measured_ok | (measured > z[inside] - tolerance))
+    return free
+
+
+def _carve_tolerance(config: AcquisitionConfig) -> float:
+    return (1.5 * config.voxel_size_m if config.carve_tolerance_m is None
+            else config.carve_tolerance_m)
+
+
+def _carve(occupied: np.ndarray, low: np.ndarray, X_CT: RigidTransform,
+           view: "_Segmented", config: AcquisitionConfig) -> int:
+    """Removes from ``occupied`` (in place) the voxels one view shows to be
+    free space; returns how many."""
+    idx = np.argwhere(occupied)
+    free = _free_space(X_CT, low + (idx + 0.5) * config.voxel_size_m, view,
+                       _carve_tolerance(config))
     occupied[tuple(idx[free].T)] = False
     return int(free.sum())
 
@@ -544,15 +570,28 @@ def _normals(points: np.ndarray) -> np.ndarray:
     return np.asarray(cloud.normals)
 
 
+# The registration's contradiction test: a view contradicts another where it
+# shows free space more than this beyond the other's surface. Views that
+# agree disagree at the limbs (what one sees face on, the other sees at its
+# silhouette's edge, where the grabCut silhouette and the inpainted depth are
+# a few millimetres off): on the can, at the true poses, 14-16 % of a view 90
+# degrees round without a margin, at most 1.5 % with 5 mm.
+_CONTRADICTION_MARGIN_M = 0.005
+
+
 def _register(views: list[_Segmented], config: AcquisitionConfig) -> list:
     """Stage 6 for several views: each view after the first, in turn, is
     registered by point-to-plane ICP onto the views before it (object
     points and the table around the object, 3 mm voxels), starting from its
-    believed camera pose; the
-    correction is kept if it pairs enough points and stays within
-    ``registration_max_correction``.  Updates each view's ``X_WC`` and
-    ``p_W``; returns (fitness, rms, accepted) per view."""
-    results = [(float("nan"), float("nan"), False)]
+    believed camera pose; the correction is kept if it pairs enough points,
+    stays within ``registration_max_correction`` and the view, so moved,
+    does not contradict the views accepted before it (which carve the
+    model) by more than ``registration_max_contradiction``
+    (``_contradiction``).  Updates each
+    accepted view's ``X_WC`` and ``p_W``; returns (fitness, rms, accepted,
+    contradiction) per view."""
+    results = [(float("nan"), float("nan"), False, float("nan"))]
+    accepted_views = [views[0]]
     for view in views[1:]:
         before = views[:len(results)]
         target = voxel_downsample(np.concatenate(
@@ -564,20 +603,48 @@ def _register(views: list[_Segmented], config: AcquisitionConfig) -> list:
             voxel_downsample(np.concatenate([view.p_W, view.p_W_table]), 0.003),
             np.eye(4), cKDTree(target), target, normals,
             threshold=config.registration_threshold_m)
-        accepted = False
-        if T is not None and fitness >= config.registration_min_fitness:
-            # T maps the target's W into this view's: the view's points and
-            # camera move by its inverse.
-            correction = RigidTransform(T).inverse()
-            max_m, max_rad = config.registration_max_correction
-            accepted = (np.linalg.norm(correction.translation()) < max_m
-                        and correction.rotation().ToAngleAxis().angle() < max_rad)
-            if accepted:
-                view.X_WC = correction @ view.X_WC
-                view.p_W = _transform(correction, view.p_W)
-                view.p_W_table = _transform(correction, view.p_W_table)
-        results.append((fitness, rms, accepted))
+        if T is None:
+            results.append((fitness, rms, False, float("nan")))
+            continue
+        # T maps the target's W into this view's: the view's points and
+        # camera move by its inverse.
+        correction = RigidTransform(T).inverse()
+        contradiction = _contradiction(correction, view, accepted_views, config)
+        max_m, max_rad = config.registration_max_correction
+        accepted = (fitness >= config.registration_min_fitness
+                    and np.linalg.norm(correction.translation()) < max_m
+                    and correction.rotation().ToAngleAxis().angle() < max_rad
+                    and contradiction <= config.registration_max_contradiction)
+        if accepted:
+            view.X_WC = correction @ view.X_WC
+            view.p_W = _transform(correction, view.p_W)
+            view.p_W_table = _transform(correction, view.p_W_table)
+            accepted_views.append(view)
+        results.append((fitness, rms, accepted, contradiction))
     return results
+
+
+def _contradiction(correction: RigidTransform, view: _Segmented, before: list,
+                   config: AcquisitionConfig) -> float:
+    """How much ``view``, moved by ``correction``, and the views ``before``
+    it contradict each other: the larger of the share of its object points
+    (5 mm voxels) that one of them shows to be free space, and the share of
+    theirs that it shows free, by more than ``_CONTRADICTION_MARGIN_M``."""
+    tolerance = _carve_tolerance(config)
+    mine = voxel_downsample(_transform(correction, view.p_W), 0.005)
+    theirs = voxel_downsample(np.concatenate([v.p_W for v in before]), 0.005)
+    seen_through = np.zeros(len(mine), bool)
+    for other in before:
+        seen_through |= _free_space(other.X_WC.inverse(), mine, other, tolerance,
+                                    _CONTRADICTION_MARGIN_M, _outside_px(other))
+    return float(max(seen_through.mean(), _free_space(
+        (correction @ view.X_WC).inverse(), theirs, view, tolerance,
+        _CONTRADICTION_MARGIN_M, _outside_px(view)).mean()))
+
+
+def _outside_px(view: _Segmented) -> np.ndarray:
+    """Each pixel's distance (px) to the view's silhouette."""
+    return cv2.distanceTransform((~view.mask).astype(np.uint8), cv2.DIST_L2, 5)
 
 
 def _keypoints(view: _Segmented, X_WO: RigidTransform,
@@ -666,7 +733,8 @@ def acquire_model(views, *, name: str, config: AcquisitionConfig | None = None,
     view_reports = [ViewReport(
         X_WC_registered=v.X_WC, X_CO=v.X_WC.inverse() @ X_WO,
         registration_fitness=r[0], registration_rms_m=r[1],
-        registration_accepted=r[2], n_voxels_carved=carved.get(id(v), 0),
+        registration_accepted=r[2], registration_contradiction=r[3],
+        n_voxels_carved=carved.get(id(v), 0),
         n_keypoints=len(keypoints[id(v)][0]) if id(v) in keypoints else 0,
         mask=v.mask, **v.counts)
         for v, r in zip(segmented, registration)]
@@ -719,6 +787,8 @@ def _metadata(X_WO, view_reports, views, config, points_O, first, extra):
         "table_plane_W": [*first.n_W.tolist(), first.d],
         "extent_m": (points_O.max(axis=0) - points_O.min(axis=0)).tolist(),
     }
+    # The views the model was built from: the first and those registered.
+    info["views_used"] = 1 + sum(r.registration_accepted for r in view_reports)
     info.update(extra or {})
     return info
 

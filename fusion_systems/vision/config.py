@@ -332,6 +332,21 @@ class AcquisitionConfig:
         default_factory=lambda: [0.03, math.radians(5.0)])
     # Multi-view: the least share of a view's points ICP must pair.
     registration_min_fitness: float = 0.4
+    # Multi-view: the most a registered view may contradict the views
+    # registered before it (the larger of the share of its object points
+    # that one of them shows to be free space, and the share of theirs that
+    # it shows free, beyond 5 mm): a guard against the registrations that
+    # would carve the object away, not a measure of a registration's
+    # millimetres. Measured on the vision benchmark's four-view models (the
+    # eight objects upright; the box, the tuna can and the drill in each
+    # resting pose) and on the can under several camera errors: views
+    # registered within 6 mm of the truth contradicted at most 40 % (lying
+    # objects, whose silhouettes and inpainted depth disagree at the limbs);
+    # of 17 registrations 20-105 mm off (a camera's centimetres of error in
+    # each view's own frame), 14 contradicted 52-100 %. Carving with every
+    # registration ICP kept (this at 1.0) left one such can 1,242 of its
+    # one-view model's 18,013 points.
+    registration_max_contradiction: float = 0.5
     # Seed of the plane RANSAC's sub-sampling and hypotheses.
     seed: int = 0
     # Each model sample's own error (ObjectModel.sigmas_O). Where a view saw
@@ -373,6 +388,10 @@ class AcquisitionConfig:
         if not 0.0 <= self.registration_min_fitness <= 1.0:
             raise ValueError("AcquisitionConfig.registration_min_fitness must "
                              f"be in [0, 1], got {self.registration_min_fitness}")
+        if not 0.0 <= self.registration_max_contradiction <= 1.0:
+            raise ValueError("AcquisitionConfig.registration_max_contradiction "
+                             "must be in [0, 1], got "
+                             f"{self.registration_max_contradiction}")
 
 
 @dataclasses.dataclass

@@ -23,6 +23,7 @@ from fusion_systems.model_store.record import ObjectModel
 from fusion_systems.vision.acquisition import (AcquisitionReport,
                                                AcquisitionView, acquire_model,
                                                true_X_BO)
+from fusion_systems.vision.calibration import inject_calibration_error
 from fusion_systems.vision.camera import camera_X_WC, kinect_camera_config
 from fusion_systems.vision.colour_noise import add_colour_noise
 from fusion_systems.vision.config import (AcquisitionConfig, ColourNoiseConfig,
@@ -35,6 +36,13 @@ from fusion_systems.vision.scene import render_scene
 # Where the object stands for acquisition by default (W: z up, table z = 0).
 DEFAULT_X_WB_ACQUISITION = RigidTransform([0.5, 0.0, 0.0])
 
+# How far off the robot believes each later view's camera pose, relative to
+# the first, when it carries the camera round the object: its arm's forward
+# kinematics at the hand, millimetres and half a degree (the scenarios'
+# kinematic model, 0.5 mm and 0.3 deg off at each joint after Nubiola and
+# Bonev 2013, leaves the palm 4.0 mm and 0.53 deg off on Default's seed).
+CARRIED_VIEW_ERROR = (0.005, np.radians(0.5))
+
 
 def acquisition_camera_poses(X_WC: RigidTransform, p_W_centre: np.ndarray,
                              views: int) -> list[RigidTransform]:
@@ -45,6 +53,23 @@ def acquisition_camera_poses(X_WC: RigidTransform, p_W_centre: np.ndarray,
     centre = RigidTransform(np.asarray(p_W_centre, float))
     return [centre @ RigidTransform(RotationMatrix.MakeZRotation(
         2 * np.pi * k / views)) @ centre.inverse() @ X_WC for k in range(views)]
+
+
+def carried_camera_beliefs(X_WC_believed_first: RigidTransform,
+                           X_WC_true: Sequence[RigidTransform],
+                           seed=0) -> list[RigidTransform]:
+    """The robot's belief of each view's camera pose when it carries one
+    camera round the object: the first view's belief (its calibration,
+    errors and all), and each later view that belief moved as the camera
+    truly moved, off by ``CARRIED_VIEW_ERROR`` (its direction and axis
+    drawn from ``(seed, k)``): the views share the calibration's error and
+    differ by the arm's."""
+    X_WC_true = list(X_WC_true)
+    X_CW_first = X_WC_true[0].inverse()
+    return [X_WC_believed_first] + [
+        inject_calibration_error(X_WC_believed_first @ X_CW_first @ X,
+                                 *CARRIED_VIEW_ERROR, seed=[seed, k])
+        for k, X in enumerate(X_WC_true[1:], start=1)]
 
 
 def acquire_object(name: str, *, views: int = 1,
