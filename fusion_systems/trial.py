@@ -37,9 +37,9 @@ from fusion_systems.pose_fitting import model_index
 from fusion_systems.scenario import Scenario
 from fusion_systems.station import FusionStationHandles, MakeFusionStation
 from fusion_systems.systems.pose_rectifier import NO_ESTIMATE
-from fusion_systems.vision.acquisition import chamfer_distance_mm
 from fusion_systems.tracking.scoring import (disturbance_windows,
                                              in_hand_motion, tracking_scores)
+from fusion_systems.vision.acquisition import chamfer_distance_mm
 from fusion_systems.visualization.plots import (plot_contact_distances,
                                                 plot_pose_errors,
                                                 plot_tracking_errors)
