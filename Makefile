@@ -197,6 +197,7 @@ results: setup
 	DRAKE_ALLOW_NETWORK=meshcat $(VENV)/bin/fusion-sim sweep --objects can --trials 50 --scenario_text '{arm_calibration: {enabled: true}}' --out $(RESULTS)/sweep_arm_calibrated
 	DRAKE_ALLOW_NETWORK=meshcat $(VENV)/bin/fusion-sim sweep --objects can --trials 10 --scenario_text '{arm_calibration: {enabled: true}, vision: {recognition: {method: combined}}}' --out $(RESULTS)/sweep_combined_first10
 	for s in 5 28 32; do DRAKE_ALLOW_NETWORK=meshcat $(VENV)/bin/fusion-sim sweep --objects can --trials 1 --first_seed $$s --scenario_text '{arm_calibration: {enabled: true}, vision: {recognition: {method: combined}}}' --out $(RESULTS)/sweep_combined_seed_$$s; done
+	for s in 13 36 45 49; do DRAKE_ALLOW_NETWORK=meshcat $(VENV)/bin/fusion-sim sweep --objects can --trials 1 --first_seed $$s --scenario_text '{arm_calibration: {enabled: true}, simulation_duration: 30.0}' --out $(RESULTS)/sweep_30s_seed_$$s; done
 	DRAKE_ALLOW_NETWORK=meshcat $(VENV)/bin/fusion-sim sweep --objects can --trials 10 --scenario_text '{arm_calibration: {enabled: true}, vision: {model: {views: 4}}}' --out $(RESULTS)/sweep_multi_view_first10
 	for s in 28 32; do DRAKE_ALLOW_NETWORK=meshcat $(VENV)/bin/fusion-sim sweep --objects can --trials 1 --first_seed $$s --scenario_text '{arm_calibration: {enabled: true}, vision: {model: {views: 4}}}' --out $(RESULTS)/sweep_multi_view_seed_$$s; done
 	$(RUN) --scenario_name Probe --out $(RESULTS)/probe
