@@ -376,13 +376,11 @@ def _extrude(p_T: np.ndarray, v: float):
 
 
 def _free_space(X_CA: RigidTransform, p_A: np.ndarray, view: "_Segmented",
-                tolerance: float, margin_m: float = 0.0,
-                outside_px: np.ndarray | None = None) -> np.ndarray:
+                tolerance: float, margin_m: float = 0.0) -> np.ndarray:
     """Whether ``view`` shows each point ``p_A`` (in A, ``X_CA`` the view's
     camera in A) to be free space: inside the silhouette, in front of the
     measured depth by more than ``tolerance``; outside it, where the ray
-    sees past the point or has no depth.  With ``margin_m`` > 0 (and
-    ``outside_px``, each pixel's distance to the silhouette), only points
+    sees past the point or has no depth.  With ``margin_m`` > 0, only points
     farther than that outside the silhouette or in front of the depth
     count.  Points outside the image: False."""
     intrinsics, mask = view.intrinsics, view.mask
@@ -393,6 +391,9 @@ def _free_space(X_CA: RigidTransform, p_A: np.ndarray, view: "_Segmented",
     row_i, col_i = row[inside], col[inside]
     in_silhouette = mask[row_i, col_i]
     if margin_m > 0:
+        # Each pixel's distance (px) to the silhouette.
+        outside_px = cv2.distanceTransform((~mask).astype(np.uint8),
+                                           cv2.DIST_L2, 5)
         in_silhouette |= (outside_px[row_i, col_i]
                           <= intrinsics.fx * margin_m / z[inside])
         tolerance = max(tolerance, margin_m)
@@ -636,15 +637,10 @@ def _contradiction(correction: RigidTransform, view: _Segmented, before: list,
     seen_through = np.zeros(len(mine), bool)
     for other in before:
         seen_through |= _free_space(other.X_WC.inverse(), mine, other, tolerance,
-                                    _CONTRADICTION_MARGIN_M, _outside_px(other))
+                                    _CONTRADICTION_MARGIN_M)
     return float(max(seen_through.mean(), _free_space(
         (correction @ view.X_WC).inverse(), theirs, view, tolerance,
-        _CONTRADICTION_MARGIN_M, _outside_px(view)).mean()))
-
-
-def _outside_px(view: _Segmented) -> np.ndarray:
-    """Each pixel's distance (px) to the view's silhouette."""
-    return cv2.distanceTransform((~view.mask).astype(np.uint8), cv2.DIST_L2, 5)
+        _CONTRADICTION_MARGIN_M).mean()))
 
 
 def _keypoints(view: _Segmented, X_WO: RigidTransform,
