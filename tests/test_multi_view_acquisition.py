@@ -149,6 +149,13 @@ def test_a_carried_camera_shares_the_first_views_error():
     assert chamfer_to_truth("can", model) < 4.0
 
 
+def test_carried_camera_beliefs_refuse_bad_poses():
+    with pytest.raises(ValueError, match="non-empty sequence"):
+        carried_camera_beliefs(default_X_WC(), [])
+    with pytest.raises(ValueError, match="X_WC_believed_first"):
+        carried_camera_beliefs(np.eye(4), true_poses())
+
+
 def test_views_that_would_carve_the_can_away_are_left_out():
     """4.5 cm and 1.5 deg of error in each view's own camera frame (a
     hand-eye error, not a calibration the views share) put the views 5-9 cm

@@ -63,8 +63,18 @@ def carried_camera_beliefs(X_WC_believed_first: RigidTransform,
     errors and all), and each later view that belief moved as the camera
     truly moved, off by ``CARRIED_VIEW_ERROR`` (its direction and axis
     drawn from ``(seed, k)``): the views share the calibration's error and
-    differ by the arm's."""
+    differ by the arm's.
+
+    Raises:
+        ValueError: ``X_WC_true`` is not a non-empty sequence of
+            RigidTransforms, or ``X_WC_believed_first`` is not one.
+    """
     X_WC_true = list(X_WC_true)
+    if not X_WC_true or not all(isinstance(X, RigidTransform)
+                                for X in [X_WC_believed_first, *X_WC_true]):
+        raise ValueError("carried_camera_beliefs needs X_WC_believed_first, a "
+                         "RigidTransform, and X_WC_true, a non-empty sequence "
+                         f"of them; got {X_WC_believed_first!r}, {X_WC_true!r}")
     X_CW_first = X_WC_true[0].inverse()
     return [X_WC_believed_first] + [
         inject_calibration_error(X_WC_believed_first @ X_CW_first @ X,
