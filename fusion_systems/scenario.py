@@ -196,6 +196,20 @@ class RectifierConfig:
     # normals are taken as the surface's.
     model_normal_errors: bool = False
 
+    # The model normals the fits use (their tangent planes and the
+    # contact-normal term), in the rectifier and the tracking filter: 0, the
+    # model's own (an acquired model's: PCA over 20 voxel samples, about 3
+    # mm, where the voxels' steps turn them); K >= 3, re-estimated by PCA
+    # over each sample's K nearest samples (fusion_systems.pose_fitting
+    # .model_index.estimate_normals). A thumb opposing three fingers sees
+    # the can's slide along the approach through the normals alone (a
+    # normal off by d rad moves the fitted axis R d along it), so their
+    # noise is the fit's error there. 80 is the K whose re-estimated normals
+    # are nearest the true surface's on the objects the sweeps do not
+    # simulate (`benchmarks/acquisition_error.py --normal-neighbours K`:
+    # their median angle 8.4 deg, against 10.6 deg for the model's own).
+    normal_neighbours: int = 0
+
     # rectify_pose's options; the fingers not in contact are obstacles the
     # size of the fingertips.
     options: RectifierOptions = dataclasses.field(
@@ -205,6 +219,12 @@ class RectifierConfig:
         if self.method not in METHODS:
             raise ValueError(f"rectifier.method must be one of {METHODS}, "
                              f"got {self.method!r}")
+        if (isinstance(self.normal_neighbours, bool)
+                or not isinstance(self.normal_neighbours, int)
+                or self.normal_neighbours in (1, 2) or self.normal_neighbours < 0):
+            raise ValueError("rectifier.normal_neighbours must be 0 (the "
+                             "model's own normals) or an int >= 3, got "
+                             f"{self.normal_neighbours!r}")
 
 
 @dataclasses.dataclass

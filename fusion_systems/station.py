@@ -59,6 +59,7 @@ from fusion_systems.model_store.database import ModelDatabase
 from fusion_systems.model_store.record import ObjectModel
 from fusion_systems.paths import make_parser
 from fusion_systems.pose_fitting import RectifierOptions
+from fusion_systems.pose_fitting.model_index import estimate_normals
 from fusion_systems.scenario import Scenario, model_directives
 from fusion_systems.systems.camera_gate import CameraGate
 from fusion_systems.systems.contact_localiser import ContactLocaliser
@@ -425,6 +426,14 @@ def _rectifier_options(scenario: Scenario, model: ObjectModel
             AcquisitionConfig().normal_sigma_deg))
 
 
+def _fit_normals(scenario: Scenario, model: ObjectModel) -> np.ndarray:
+    """The model normals of the fits (``rectifier.normal_neighbours``)."""
+    neighbours = scenario.rectifier.normal_neighbours
+    if neighbours == 0:
+        return model.normals_O
+    return estimate_normals(model.points_O, neighbours, like=model.normals_O)
+
+
 def _AddTouch(builder, hardware, scenario, model, kinematics):
     """The robot's touch chain: the raw F/T readings compensated with its
     tip model and tared, localised through its kinematic model of the
@@ -450,7 +459,8 @@ def _AddTouch(builder, hardware, scenario, model, kinematics):
     builder.Connect(hardware.GetOutputPort("hand_arm.measured_state"),
                     localiser.get_measured_state_input_port())
     rectifier = builder.AddNamedSystem("rectifier", PoseRectifier(
-        model_points_O=model.points_O, model_normals_O=model.normals_O,
+        model_points_O=model.points_O,
+        model_normals_O=_fit_normals(scenario, model),
         model_sigmas_O=model.sigmas_O if scenario.rectifier.model_errors else None,
         num_fingers=len(hand.FINGER_NAMES), period=period,
         method=scenario.rectifier.method,
@@ -704,7 +714,7 @@ def _AddFilter(builder, hardware, scenario, localiser, compensator,
     """A fusion filter fed by ``tracker`` (which then predicts from it)."""
     fusion = builder.AddNamedSystem(name, PoseTrackingFilter(
         config=scenario.tracking, model_points_O=model.points_O,
-        model_normals_O=model.normals_O, kinematics=kinematics,
+        model_normals_O=_fit_normals(scenario, model), kinematics=kinematics,
         X_WC=X_WC_believed,
         calibration_sigma=(scenario.vision.calibration_sigma_rad,
                            scenario.vision.calibration_sigma_m),

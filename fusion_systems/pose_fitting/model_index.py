@@ -225,16 +225,28 @@ def _fingerprint(array: np.ndarray | None):
             zlib.crc32(sample.tobytes()), zlib.crc32(array[-1].tobytes()))
 
 
-def estimate_normals(points_O: np.ndarray) -> np.ndarray:
-    """Unit normals by Open3D's PCA of the nearest neighbours, oriented away
-    from the centroid (right for the convex-ish objects a hand grasps)."""
+def estimate_normals(points_O: np.ndarray, neighbours: int = _NORMAL_NEIGHBOURS,
+                     like: np.ndarray | None = None) -> np.ndarray:
+    """Unit normals by Open3D's PCA of each point's ``neighbours`` nearest
+    points, oriented like ``like`` (normals already oriented, e.g. the
+    model's own) or, without it, away from the centroid (right for the
+    convex-ish objects a hand grasps).
+
+    Raises:
+        ValueError: ``neighbours`` not an int >= 3 (a plane needs three), or
+            ``like`` not one unit normal per point.
+    """
     import open3d as o3d
 
+    if isinstance(neighbours, bool) or not isinstance(neighbours, int) or neighbours < 3:
+        raise ValueError(f"neighbours must be an int >= 3, got {neighbours!r}")
+    points_O = check_model(points_O)
     cloud = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(points_O))
-    cloud.estimate_normals(o3d.geometry.KDTreeSearchParamKNN(_NORMAL_NEIGHBOURS))
+    cloud.estimate_normals(o3d.geometry.KDTreeSearchParamKNN(neighbours))
     normals = np.asarray(cloud.normals).copy()
-    outward = np.einsum("ij,ij->i", normals, points_O - points_O.mean(axis=0))
-    normals[outward < 0] *= -1
+    reference = (points_O - points_O.mean(axis=0) if like is None
+                 else check_normals(like, "like", len(points_O)))
+    normals[np.einsum("ij,ij->i", normals, reference) < 0] *= -1
     return normals
 
 
