@@ -200,6 +200,7 @@ results: setup
 	for s in 13 36 45 49; do DRAKE_ALLOW_NETWORK=meshcat $(VENV)/bin/fusion-sim sweep --objects can --trials 1 --first_seed $$s --scenario_text '{arm_calibration: {enabled: true}, simulation_duration: 30.0}' --out $(RESULTS)/sweep_30s_seed_$$s; done
 	DRAKE_ALLOW_NETWORK=meshcat $(VENV)/bin/fusion-sim sweep --objects can --trials 10 --scenario_text '{arm_calibration: {enabled: true}, vision: {model: {views: 4}}}' --out $(RESULTS)/sweep_multi_view_first10
 	for s in 28 32; do DRAKE_ALLOW_NETWORK=meshcat $(VENV)/bin/fusion-sim sweep --objects can --trials 1 --first_seed $$s --scenario_text '{arm_calibration: {enabled: true}, vision: {model: {views: 4}}}' --out $(RESULTS)/sweep_multi_view_seed_$$s; done
+	DRAKE_ALLOW_NETWORK=meshcat $(VENV)/bin/fusion-sim sweep --objects can --trials 25 --scenario_text '{arm_calibration: {enabled: true}, rectifier: {normal_neighbours: 80}}' --out $(RESULTS)/sweep_normal_neighbours_first25
 	$(RUN) --scenario_name Probe --out $(RESULTS)/probe
 	$(RUN) --scenario_name Ideal --scenario_text '{controller: {probe_finger: middle}, simulation_duration: 25.0}' --out $(RESULTS)/ideal_probe
 	DRAKE_ALLOW_NETWORK=meshcat $(PY) benchmarks/rectifier.py --objects can --trials 200 --fusion-trials 25 --cases paper_sim,scanned_5_contacts,scanned_3_contacts,large_error --solvers paper,fast,fast_prior,scipy_lm --json $(RESULTS)/rectifier.json
@@ -215,6 +216,7 @@ results: setup
 	DRAKE_ALLOW_NETWORK=meshcat $(PY) benchmarks/tracking_profile.py --scenario_name Push --json $(RESULTS)/tracking_profile.json --out $(RESULTS)/profile_push
 	$(PY) benchmarks/touched_surface.py --json $(RESULTS)/touched_surface.json
 	$(PY) benchmarks/acquisition_error.py --json $(RESULTS)/acquisition_error.json
+	for k in 60 80 120; do $(PY) benchmarks/acquisition_error.py --normal-neighbours $$k --json $(RESULTS)/acquisition_error_normal_neighbours_$$k.json; done
 	$(PY) benchmarks/acquired_model_fit.py --trials 50 --json $(RESULTS)/acquired_model_fit.json
 	DRAKE_ALLOW_NETWORK=meshcat $(PY) benchmarks/fit_trace.py --object 005_tomato_soup_can --seed 2 --json $(RESULTS)/fit_trace.json
 	DRAKE_ALLOW_NETWORK=meshcat $(PY) benchmarks/fit_trace.py --object 005_tomato_soup_can --seed 2 --scenario_text '{rectifier: {model_errors: true}}' --json $(RESULTS)/fit_trace_model_errors.json

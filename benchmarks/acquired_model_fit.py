@@ -26,7 +26,9 @@ the surface's (``normal_weight`` 0.01: the station's default);
 error (``rectifier.model_normal_errors``: ``RectifierOptions
 .model_normal_sigma`` = ``AcquisitionConfig.normal_sigma_deg``);
 ``normals_both_model_errors`` with each sample's own error as well (both
-switches on).
+switches on); ``normals_80_neighbours`` is ``normals`` with the model's
+normals re-estimated over 80 samples (``rectifier: {normal_neighbours:
+80}``), for the tangent planes and the normal term.
 
 Usage:
     python benchmarks/acquired_model_fit.py [--objects A,B,...]
@@ -45,6 +47,7 @@ from scipy.spatial import cKDTree
 
 from fusion_systems.pose_fitting import (RectifierOptions, error_transform, pose_error,
                                          rectify_pose)
+from fusion_systems.pose_fitting.model_index import estimate_normals
 from fusion_systems.vision.camera import camera_X_WC, kinect_camera_config
 from fusion_systems.vision.config import AcquisitionConfig
 from fusion_systems.vision.simulated_acquisition import acquire_object
@@ -57,11 +60,14 @@ PRIOR = np.diag(np.square([math.radians(0.5), math.radians(0.5), math.radians(2.
 # (`benchmarks/contact_localisation.py`, the pad model with every error
 # source), drawn as two tangent components.
 CONTACT_NORMAL_SIGMA_RAD = math.radians(2.4) / math.sqrt(2.0)
-# (uses contact normals, the model's own position errors, its normal error)
-METHODS = {"exact_samples": (False, False, False), "model_errors": (False, True, False),
-           "normals": (True, False, False),
-           "normals_model_normal_errors": (True, False, True),
-           "normals_both_model_errors": (True, True, True)}
+# (uses contact normals, the model's own position errors, its normal error,
+# the neighbours its normals are re-estimated over: 0, the model's own)
+METHODS = {"exact_samples": (False, False, False, 0),
+           "model_errors": (False, True, False, 0),
+           "normals": (True, False, False, 0),
+           "normals_model_normal_errors": (True, False, True, 0),
+           "normals_both_model_errors": (True, True, True, 0),
+           "normals_80_neighbours": (True, False, False, 80)}
 
 
 def grasp_contacts_O(truth_O: np.ndarray, rng) -> np.ndarray:
@@ -96,6 +102,9 @@ def object_rows(name: str, trials: int, seed: int) -> dict:
     options = {with_sigma: RectifierOptions(model_normal_sigma=math.radians(
         AcquisitionConfig().normal_sigma_deg) if with_sigma else 0.0)
         for with_sigma in (False, True)}
+    model_normals = {k: model.normals_O if k == 0 else estimate_normals(
+        model.points_O, k, like=model.normals_O)
+        for k in {method[3] for method in METHODS.values()}}
     errors = {method: [] for method in METHODS}
     start_rotation = []
     for _ in range(trials):
@@ -107,8 +116,9 @@ def object_rows(name: str, trials: int, seed: int) -> dict:
         p_OC = p_OC + rng.normal(0.0, CONTACT_SIGMA_M, p_OC.shape)
         X_init = error_transform(rng.multivariate_normal(np.zeros(6), PRIOR))
         start_rotation.append(np.linalg.norm(pose_error(RigidTransform(), X_init)[:3]))
-        for method, (normals, own_errors, normal_sigma) in METHODS.items():
-            fit = rectify_pose(model.points_O, p_OC, X_init, normals_O=model.normals_O,
+        for method, (normals, own_errors, normal_sigma, neighbours) in METHODS.items():
+            fit = rectify_pose(model.points_O, p_OC, X_init,
+                               normals_O=model_normals[neighbours],
                                n_PC=n_OC if normals else None,
                                options=options[normal_sigma] if normals else None,
                                prior_covariance=PRIOR, model_sigmas_O=(

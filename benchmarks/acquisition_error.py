@@ -118,11 +118,13 @@ def table(result: dict) -> str:
                      f"{r['normal_rms_deg']:.1f} / {r['seen_normal_rms_deg']:.1f} / "
                      f"{r['unseen_normal_rms_deg']:.1f} | "
                      f"{r['normal_median_deg']:.1f} |")
+    k = result["normal_neighbours"]
+    normals = f"PCA over {k} neighbours" if k else "the model's own"
     lines.append(f"\nheld-out objects' median unseen RMS: "
                  f"{result['held_out_unseen_rms_median_mm']} mm; their median "
                  f"normal RMS: {result['held_out_normal_rms_median_deg']} deg, "
                  f"median: {result['held_out_normal_median_median_deg']} deg "
-                 f"(the {'model' if not result['normal_neighbours'] else 'PCA over %d neighbours' % result['normal_neighbours']}'s normals); "
+                 f"(normals: {normals}); "
                  f"unseen_sigma_m in use: {result['unseen_sigma_mm_in_use']:.2f} mm")
     return "\n".join(lines)
 

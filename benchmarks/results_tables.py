@@ -713,6 +713,14 @@ def main(argv=None) -> int:
         sweep_table(args.results, name, "The arm calibrated against the camera "
                     f"(arm_calibration {setting})", seeds_of="sweep_arm_calibrated")
     arm_calibration_table(args.results)
+    for name, setting in (("sweep_arm_calibrated", "0"),
+                          ("sweep_normal_neighbours_first25", "80")):
+        sweep_table(args.results, name, "The fits' normals over 80 samples "
+                    f"(normal_neighbours {setting})",
+                    seeds_of="sweep_normal_neighbours_first25")
+    comparison_table(args.results, "sweep_normal_neighbours_first25",
+                     "The fits' normals over 80 samples "
+                     "(normal_neighbours 0 / 80)", "sweep_arm_calibrated")
     return 0
 
 

@@ -207,7 +207,9 @@ class RectifierConfig:
     # noise is the fit's error there. 80 is the K whose re-estimated normals
     # are nearest the true surface's on the objects the sweeps do not
     # simulate (`benchmarks/acquisition_error.py --normal-neighbours K`:
-    # their median angle 8.4 deg, against 10.6 deg for the model's own).
+    # their median angle 8.4 deg, against 10.6 deg for the model's own);
+    # README, "The fits' normals over 80 samples", has what it does in the
+    # closed loop.
     normal_neighbours: int = 0
 
     # rectify_pose's options; the fingers not in contact are obstacles the
@@ -219,9 +221,9 @@ class RectifierConfig:
         if self.method not in METHODS:
             raise ValueError(f"rectifier.method must be one of {METHODS}, "
                              f"got {self.method!r}")
-        if (isinstance(self.normal_neighbours, bool)
-                or not isinstance(self.normal_neighbours, int)
-                or self.normal_neighbours in (1, 2) or self.normal_neighbours < 0):
+        neighbours = self.normal_neighbours
+        if (isinstance(neighbours, bool) or not isinstance(neighbours, int)
+                or not (neighbours == 0 or neighbours >= 3)):
             raise ValueError("rectifier.normal_neighbours must be 0 (the "
                              "model's own normals) or an int >= 3, got "
                              f"{self.normal_neighbours!r}")

@@ -23,5 +23,10 @@ def test_touch_takes_a_two_centimetre_start_to_millimetres_on_the_acquired_can()
     # these six trials); weighed by the model's normal error they do not.
     assert (rows["normals"]["median_rotation_deg"]
             > rows["normals_model_normal_errors"]["median_rotation_deg"] + 1.0)
+    # Re-estimated over 80 samples (rectifier.normal_neighbours) the model's
+    # normals turn it less (2.49 against 5.25 degrees here; 2.36 against
+    # 3.02 over 50 trials).
+    assert (rows["normals_80_neighbours"]["median_rotation_deg"]
+            < rows["normals"]["median_rotation_deg"] - 1.0)
     assert "| can |" in benchmark.table(result)
 

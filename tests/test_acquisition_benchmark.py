@@ -39,9 +39,23 @@ def test_the_normal_error_in_use_is_the_held_out_objects_measured_one():
         1e3 * AcquisitionConfig().unseen_sigma_m, abs=0.1)
 
 
+@needs_shared_data
+def test_the_fits_normal_neighbours_are_the_held_out_objects_best():
+    """rectifier.normal_neighbours' 80 is the K whose re-estimated normals
+    lie nearest the true surface's on the objects the sweeps do not
+    simulate (the held-out objects' median of their median angle error:
+    measured 8.39 deg at 80, 10.56 deg for the models' own, 8.5-8.6 deg at
+    60 and 120)."""
+    medians = {k: acquisition_error.run(list(HELD_OUT), normal_neighbours=k)[
+        "held_out_normal_median_median_deg"] for k in (0, 60, 80, 120)}
+    assert medians[80] == min(medians.values()), medians
+    assert medians[80] < medians[0] - 1.5, medians
+
+
 @pytest.mark.parametrize("name, argv", [
     ("acquisition_error", ["--objects", "mug"]),
     ("acquisition_error", ["--views", "0"]),
+    ("acquisition_error", ["--normal-neighbours", "2"]),
     ("acquisition_error", ["--json", "/no/such/folder/x.json"]),
     ("acquired_model_fit", ["--objects", "mug"]),
     ("acquired_model_fit", ["--trials", "0"]),

@@ -282,6 +282,48 @@ def test_model_index_is_cached_and_normals_are_estimated(can):
     assert fit.converged
 
 
+def _voxel_can(voxel: float = 1.25e-3):
+    """A can's side sampled as an acquisition's voxel surface: the true
+    surface's points snapped to voxel centres (steps of a voxel), with the
+    true outward normals."""
+    angle = np.linspace(0.0, 2.0 * np.pi, 900, endpoint=False)
+    z = np.arange(0.02, 0.09, voxel / 2)
+    a, h = np.meshgrid(angle, z)
+    radial = np.stack([np.cos(a.ravel()), np.sin(a.ravel()), np.zeros(a.size)], 1)
+    points = np.unique(np.round((0.033 * radial + np.c_[0 * h.ravel(), 0 * h.ravel(),
+                                                        h.ravel()]) / voxel), axis=0) * voxel
+    normals = points * [1.0, 1.0, 0.0]
+    return points, normals / np.linalg.norm(normals, axis=1, keepdims=True)
+
+
+def test_normals_over_more_neighbours_average_out_voxel_steps():
+    """estimate_normals over 80 neighbours (rectifier.normal_neighbours)
+    turns a voxel surface's normals less than over 20 (the acquisition's),
+    oriented like the normals it is given."""
+    from fusion_systems.pose_fitting.model_index import estimate_normals
+
+    points, truth = _voxel_can()
+    errors = {k: np.degrees(np.arccos(np.clip(np.einsum(
+        "ij,ij->i", estimate_normals(points, k, like=-truth), -truth), -1, 1)))
+        for k in (20, 80)}
+    # Every normal oriented like `like` (here inwards), none flipped.
+    assert max(np.max(e) for e in errors.values()) < 90.0
+    # Measured: median 1.4 deg against 4.4 deg.
+    assert np.median(errors[80]) < 0.5 * np.median(errors[20]), {
+        k: np.median(e) for k, e in errors.items()}
+
+
+@pytest.mark.parametrize("kwargs, match", [
+    ({"neighbours": 2}, "neighbours must be an int >= 3"),
+    ({"neighbours": 20.0}, "neighbours must be an int >= 3"),
+    ({"like": np.ones((3, 3))}, "like")])
+def test_estimate_normals_refuses_bad_arguments(can, kwargs, match):
+    from fusion_systems.pose_fitting.model_index import estimate_normals
+
+    with pytest.raises(ValueError, match=match):
+        estimate_normals(can[0], **kwargs)
+
+
 # --- curvature of the contact-normal term ------------------------------------
 
 def test_shape_operators_are_zero_on_a_box_and_one_over_r_around_a_can(can):

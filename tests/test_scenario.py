@@ -157,6 +157,9 @@ def test_out_of_range_values_are_errors():
         load_scenario(scenario_text="{rectifier: {options: {tolerance: -1}}}")
     with pytest.raises(ValueError, match="rectifier.method"):
         load_scenario(scenario_text="{rectifier: {method: magic}}")
+    for neighbours in (2, -1):
+        with pytest.raises(ValueError, match="rectifier.normal_neighbours"):
+            load_scenario(scenario_text=f"{{rectifier: {{normal_neighbours: {neighbours}}}}}")
     with pytest.raises(ValueError, match="translation_range_m"):
         load_scenario(scenario_text="{calibration_error: "
                       "{translation_range_m: [0.05, 0.01]}}")

@@ -194,3 +194,22 @@ def test_model_normal_errors_give_the_fits_the_acquisitions_normal_error():
     assert options.model_normal_sigma == pytest.approx(
         np.radians(AcquisitionConfig().normal_sigma_deg))
     assert options.normal_weight == scenario.rectifier.options.normal_weight
+
+
+def test_normal_neighbours_give_the_fits_re_estimated_normals():
+    """rectifier.normal_neighbours: 0 hands the fits the model's own
+    normals; K re-estimates them over K samples, oriented as the model's."""
+    from types import SimpleNamespace
+
+    from fusion_systems.objects import object_surface_points
+    from fusion_systems.station import _fit_normals
+
+    points, normals = object_surface_points("can", 3000)
+    model = SimpleNamespace(points_O=points, normals_O=normals)
+    assert _fit_normals(load_scenario(scenario_name="Default"), model) is normals
+    fitted = _fit_normals(load_scenario(
+        scenario_name="Default",
+        scenario_text="{rectifier: {normal_neighbours: 80}}"), model)
+    assert fitted.shape == normals.shape
+    assert not np.allclose(fitted, normals)
+    assert np.all(np.einsum("ij,ij->i", fitted, normals) > 0)
