@@ -434,7 +434,7 @@ def _fit_normals(scenario: Scenario, model: ObjectModel) -> np.ndarray:
     return estimate_normals(model.points_O, neighbours, like=model.normals_O)
 
 
-def _AddTouch(builder, hardware, scenario, model, kinematics):
+def _AddTouch(builder, hardware, scenario, model, fit_normals_O, kinematics):
     """The robot's touch chain: the raw F/T readings compensated with its
     tip model and tared, localised through its kinematic model of the
     encoders' angles, and the rectifier on the contacts in its palm frame."""
@@ -459,8 +459,7 @@ def _AddTouch(builder, hardware, scenario, model, kinematics):
     builder.Connect(hardware.GetOutputPort("hand_arm.measured_state"),
                     localiser.get_measured_state_input_port())
     rectifier = builder.AddNamedSystem("rectifier", PoseRectifier(
-        model_points_O=model.points_O,
-        model_normals_O=_fit_normals(scenario, model),
+        model_points_O=model.points_O, model_normals_O=fit_normals_O,
         model_sigmas_O=model.sigmas_O if scenario.rectifier.model_errors else None,
         num_fingers=len(hand.FINGER_NAMES), period=period,
         method=scenario.rectifier.method,
@@ -597,8 +596,10 @@ def AddFusionPipeline(builder: DiagramBuilder, hardware: Diagram,
         scenario.controller, shape=shape, kinematics=kinematics))
     vision = _AddVision(builder, hardware, scenario, controller, model,
                         X_WC_believed, more_X_WC_believed)
-    compensator, localiser, rectifier = _AddTouch(builder, hardware, scenario,
-                                                  model, kinematics)
+    # One array for every fit, so that they share one cached model index.
+    fit_normals_O = _fit_normals(scenario, model)
+    compensator, localiser, rectifier = _AddTouch(
+        builder, hardware, scenario, model, fit_normals_O, kinematics)
     builder.Connect(vision.GetOutputPort("X_WO"),
                     rectifier.get_X_WO_vision_input_port())
     vision_valid = vision.GetOutputPort("valid")
@@ -630,7 +631,7 @@ def AddFusionPipeline(builder: DiagramBuilder, hardware: Diagram,
                         rectifier, controller, scenario)
     tracking = (_AddTracking(builder, hardware, scenario, vision,
                              localiser, compensator, controller, kinematics,
-                             model, X_WC_believed)
+                             model, fit_normals_O, X_WC_believed)
                 if scenario.tracking.enabled else None)
     # The controller acts on the rectifier's estimate, or on the fusion
     # filter's when the scenario says so.
@@ -709,12 +710,12 @@ def _AddTracker(builder, hardware, scenario, vision, model, kinematics,
 
 
 def _AddFilter(builder, hardware, scenario, localiser, compensator,
-               controller, kinematics, model, X_WC_believed, tracker, name,
-               use_contacts):
+               controller, kinematics, model, fit_normals_O, X_WC_believed,
+               tracker, name, use_contacts):
     """A fusion filter fed by ``tracker`` (which then predicts from it)."""
     fusion = builder.AddNamedSystem(name, PoseTrackingFilter(
         config=scenario.tracking, model_points_O=model.points_O,
-        model_normals_O=_fit_normals(scenario, model), kinematics=kinematics,
+        model_normals_O=fit_normals_O, kinematics=kinematics,
         X_WC=X_WC_believed,
         calibration_sigma=(scenario.vision.calibration_sigma_rad,
                            scenario.vision.calibration_sigma_m),
@@ -748,7 +749,8 @@ def _AddFilter(builder, hardware, scenario, localiser, compensator,
 
 
 def _AddTracking(builder, hardware, scenario, vision, localiser,
-                 compensator, controller, kinematics, model, X_WC_believed):
+                 compensator, controller, kinematics, model, fit_normals_O,
+                 X_WC_believed):
     """The fusion filter and its tracker, the vision-only filter and its
     tracker beside them, and their logger."""
     chains = {}
@@ -757,8 +759,8 @@ def _AddTracking(builder, hardware, scenario, vision, localiser,
                               kinematics, X_WC_believed, f"{name}_tracker")
         chains[name] = tracker, _AddFilter(
             builder, hardware, scenario, localiser, compensator, controller,
-            kinematics, model, X_WC_believed, tracker, f"{name}_filter",
-            use_contacts)
+            kinematics, model, fit_normals_O, X_WC_believed, tracker,
+            f"{name}_filter", use_contacts)
     (tracker, fusion), (vision_tracker, vision_filter) = (
         chains["tracking"], chains["vision_only"])
     logger = builder.AddNamedSystem("tracking_logger", TrackingLogger(
