@@ -200,7 +200,7 @@ results: setup
 	for s in 13 36 45 49; do DRAKE_ALLOW_NETWORK=meshcat $(VENV)/bin/fusion-sim sweep --objects can --trials 1 --first_seed $$s --scenario_text '{arm_calibration: {enabled: true}, simulation_duration: 30.0}' --out $(RESULTS)/sweep_30s_seed_$$s; done
 	DRAKE_ALLOW_NETWORK=meshcat $(VENV)/bin/fusion-sim sweep --objects can --trials 10 --scenario_text '{arm_calibration: {enabled: true}, vision: {model: {views: 4}}}' --out $(RESULTS)/sweep_multi_view_first10
 	for s in 28 32; do DRAKE_ALLOW_NETWORK=meshcat $(VENV)/bin/fusion-sim sweep --objects can --trials 1 --first_seed $$s --scenario_text '{arm_calibration: {enabled: true}, vision: {model: {views: 4}}}' --out $(RESULTS)/sweep_multi_view_seed_$$s; done
-	DRAKE_ALLOW_NETWORK=meshcat $(VENV)/bin/fusion-sim sweep --objects can --trials 25 --scenario_text '{arm_calibration: {enabled: true}, rectifier: {normal_neighbours: 80}}' --out $(RESULTS)/sweep_normal_neighbours_first25
+	DRAKE_ALLOW_NETWORK=meshcat $(VENV)/bin/fusion-sim sweep --objects can --trials 50 --scenario_text '{arm_calibration: {enabled: true}, rectifier: {normal_neighbours: 80}}' --out $(RESULTS)/sweep_normal_neighbours
 	$(RUN) --scenario_text '{rectifier: {normal_neighbours: 80}}' --out $(RESULTS)/default_normal_neighbours
 	$(RUN) --scenario_name Probe --out $(RESULTS)/probe
 	$(RUN) --scenario_name Ideal --scenario_text '{controller: {probe_finger: middle}, simulation_duration: 25.0}' --out $(RESULTS)/ideal_probe

@@ -714,13 +714,22 @@ def main(argv=None) -> int:
                     f"(arm_calibration {setting})", seeds_of="sweep_arm_calibrated")
     arm_calibration_table(args.results)
     for name, setting in (("sweep_arm_calibrated", "0"),
-                          ("sweep_normal_neighbours_first25", "80")):
+                          ("sweep_normal_neighbours", "80")):
         sweep_table(args.results, name, "The fits' normals over 80 samples "
                     f"(normal_neighbours {setting})",
-                    seeds_of="sweep_normal_neighbours_first25")
-    comparison_table(args.results, "sweep_normal_neighbours_first25",
+                    seeds_of="sweep_normal_neighbours")
+    comparison_table(args.results, "sweep_normal_neighbours",
                      "The fits' normals over 80 samples "
                      "(normal_neighbours 0 / 80)", "sweep_arm_calibrated")
+    for name, setting in (("sweep_normal_neighbours", "off"),
+                          ("sweep_normal_neighbours_revolution_first25", "on")):
+        sweep_table(args.results, name, "The fits' normals over 80 samples, "
+                    f"the can's turn left to vision (revolution_turn_from_prior "
+                    f"{setting})", seeds_of="sweep_normal_neighbours_revolution_first25")
+    comparison_table(args.results, "sweep_normal_neighbours_revolution_first25",
+                     "The fits' normals over 80 samples, the can's turn left "
+                     "to vision (revolution_turn_from_prior off / on)",
+                     "sweep_normal_neighbours")
     return 0
 
 
