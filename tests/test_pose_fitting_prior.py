@@ -280,3 +280,53 @@ def test_model_normal_error_keeps_wrong_normals_from_turning_the_fit(can, with_p
     assert axial_turn_deg(np.radians(21.3)) < (1.0 if with_prior else 1.5)
     with pytest.raises(ValueError, match="model_normal_sigma"):
         RectifierOptions(model_normal_sigma=-0.1)
+
+
+def test_the_side_check_keeps_the_object_on_the_tips_side_of_its_contacts(can):
+    """Three fingers in a line along one side of the can and no thumb (a
+    close that missed with the thumb, as in `Sweep` seed 40). The normal
+    term |m x n| is blind to its sign, so the can mirrored through the
+    contacts (its axis two radii away, the contacts on its far side, the
+    tips inside it) fits them exactly; a vision prior centred there keeps
+    it. With contact_side_check the fit counts those contacts as on the
+    wrong side, tries other starts (here the restart from the model's
+    centroid) and ends with the can on the tips' side."""
+    points, normals = can
+    p_OC = np.c_[[0.033] * 3, [0.0] * 3, [0.03, 0.06, 0.09]]
+    p_PC = X_PO_TRUE.multiply(p_OC.T).T
+    # Into the can, out of the tips, as the sensor measures them.
+    n_PC = -X_PO_TRUE.rotation().multiply(np.tile([[1.0], [0.0], [0.0]], 3)).T
+    X_PO_mirror = X_PO_TRUE.multiply(RigidTransform([0.066, 0.0, 0.0]))
+    vision = prior(np.radians(5.0), 0.05)
+
+    def fit(check):
+        return rectify_pose(points, p_PC, X_PO_mirror, normals_O=normals, n_PC=n_PC,
+                            prior_covariance=vision,
+                            options=RectifierOptions(contact_side_check=check))
+
+    def axis_offset_mm(X_PO):  # the can's axis, in the true O's xy plane
+        return 1e3 * np.linalg.norm(
+            (X_PO_TRUE.inverse().multiply(X_PO.translation()))[:2])
+
+    blind = fit(False)
+    assert blind.converged and axis_offset_mm(blind.X_PO) > 60.0
+    checked = fit(True)
+    assert axis_offset_mm(checked.X_PO) < 3.0, checked.status
+    assert checked.converged
+    assert np.max(checked.distances) < 1e-3
+
+
+def test_a_fit_left_with_tips_inside_the_object_is_not_converged(can):
+    """With no hypothesis to try (one start, no prior) the side check cannot
+    move the mirrored fit; it says so instead of reporting convergence."""
+    points, normals = can
+    p_OC = np.array([[0.033, 0.0, 0.03], [0.033, 0.0, 0.09], [-0.033, 0.0, 0.06]])
+    n_O = -np.array([[1.0, 0.0, 0.0], [1.0, 0.0, 0.0], [-1.0, 0.0, 0.0]])
+    X_PO = RigidTransform()
+    fit = rectify_pose(points, p_OC, X_PO, normals_O=normals, n_PC=-n_O,
+                       options=RectifierOptions(contact_side_check=True))
+    assert not fit.converged
+    assert "turned away from their tips" in fit.status
+    assert not rectify_pose(points, p_OC, X_PO, normals_O=normals, n_PC=n_O,
+                            options=RectifierOptions(contact_side_check=True)
+                            ).status.count("turned away")

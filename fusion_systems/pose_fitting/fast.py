@@ -475,6 +475,7 @@ def fit_fast(index: ModelIndex, p_PC: np.ndarray, X_PO_init: RigidTransform, *,
         d = history[-1].tolist()
         attempts.append({"problem": problem, "visited": visited, "history": history,
                          "iterations": iterations,
+                         "wrong_side": _wrong_side(problem, visited[-1], n_PC, options),
                          "score": (sum(x <= options.robust_scale for x in d), -max(d)),
                          "settled": settled, "status": status + note, "eigen": eigen,
                          # The negative log-posterior (contacts in units of
@@ -525,21 +526,40 @@ def _retried(attempt, G_init, p_PC, R_init, t_init, index, options):
     """The fit from the initial pose, retried as :func:`fit_fast` says:
     (the best attempt, iterations over all attempts)."""
     M = len(p_PC)
+
+    def failing(candidate):
+        return candidate["score"][0] < M or candidate["wrong_side"]
+
+    def rank(candidate):  # larger is better
+        return (-len(candidate["wrong_side"]), candidate["score"])
+
     best = attempt(G_init, options.robust_loss, "")
     total_iterations = best["iterations"]
-    if options.robust_loss != "none" and best["score"][0] < M:
+    if options.robust_loss != "none" and failing(best):
         retry = attempt(best["visited"][-1].G, "none", " (after a least-squares retry)")
         total_iterations += retry["iterations"]
-        if retry["score"] > best["score"]:
+        if rank(retry) > rank(best):
             best = retry
-    if best["score"][0] < M:
+    if failing(best):
         centroid = np.mean(p_PC @ R_init.T + t_init, axis=0)
         retry = attempt(_pose_matrix(R_init, t_init + index.centre - centroid),
                         options.robust_loss, " (after restarting from the model's centroid)")
         total_iterations += retry["iterations"]
-        if retry["score"] > best["score"]:
+        if rank(retry) > rank(best):
             best = retry
     return best, total_iterations
+
+
+def _wrong_side(problem: _Problem, state: _State, n_PC, options: RectifierOptions
+                ) -> list[int]:
+    """The contacts (``contact_side_check``) whose normal into the object
+    is within 90 degrees of the model's outward normal at their nearest
+    sample at ``state``: tips the object would swallow."""
+    if not options.contact_side_check or n_PC is None:
+        return []
+    G = state.G
+    m_O = problem.index.nearest_rows(np.dot(problem.ph_PC, G)[:, :3])[:, 3:6]
+    return np.flatnonzero(np.sum(m_O * (n_PC @ G[:3, :3]), axis=1) > 0.0).tolist()
 
 
 @functools.lru_cache(maxsize=64)
@@ -558,8 +578,11 @@ def _hypotheses(attempt, best, prior: PosePrior, X_PO_prior: RigidTransform,
     index = best["problem"].index
 
     def poor(candidate):
-        return candidate["score"][0] < M or candidate["posterior"] > _chi2_bound(
-            options.hypothesis_chi2_quantile, dof)
+        return (candidate["score"][0] < M or bool(candidate["wrong_side"])
+                or candidate["posterior"] > _chi2_bound(options.hypothesis_chi2_quantile, dof))
+
+    def rank(candidate):  # smaller is better
+        return (len(candidate["wrong_side"]), candidate["posterior"])
 
     rng = np.random.default_rng(options.hypothesis_seed)
     tried, iterations = 1, 0
@@ -576,7 +599,7 @@ def _hypotheses(attempt, best, prior: PosePrior, X_PO_prior: RigidTransform,
         candidate = attempt(X_PO_start.inverse().GetAsMatrix4().T, options.robust_loss, note)
         tried += 1
         iterations += candidate["iterations"]
-        if candidate["posterior"] < best["posterior"]:
+        if rank(candidate) < rank(best):
             best = candidate
     return best, tried, iterations
 
@@ -621,7 +644,11 @@ def _mixture_covariance(best, attempts, index: ModelIndex,
     found several minima: the mixture of the attempts' Laplace
     approximations, each weighted by its evidence exp(-nlp) sqrt(det C),
     sum_k w_k (C_k + d_k d_k^T) with d_k the attempt's pose error from
-    ``best``'s. With one attempt it is that attempt's covariance."""
+    ``best``'s. With one attempt it is that attempt's covariance. Minima
+    with tips inside the object (``contact_side_check``) are no alternative
+    to a best without."""
+    if not best["wrong_side"]:
+        attempts = [a for a in attempts if not a["wrong_side"]]
     if len(attempts) == 1:
         return _attempt_covariance(best, index, options)
     covariances = [_attempt_covariance(a, index, options) for a in attempts]
@@ -661,6 +688,10 @@ def _result(best, attempts, total_iterations, hypotheses, prior, index, options,
         far = np.flatnonzero(distances > options.tolerance)
         status += (f"; contacts {far.tolist()} end farther than tolerance "
                    f"({options.tolerance * 1e3:.3g} mm): outliers or a wrong minimum")
+    if best["wrong_side"]:
+        converged = False
+        status += (f"; contacts {best['wrong_side']} end on faces turned away from "
+                   "their tips: a wrong minimum")
     threshold = options.unobservable_threshold
     if prior is None:
         # The isotropic prior_weight, if any, adds to every eigenvalue.

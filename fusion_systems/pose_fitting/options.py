@@ -114,6 +114,16 @@ class RectifierOptions:
     # "fast": seed of the hypotheses' draws (the same inputs and seed give
     # the same fit).
     hypothesis_seed: int = 0
+    # "fast" with n_PC: a pressing contact's normal (out of the fingertip,
+    # into the object) points against the model's outward normal where it
+    # touches; within 90 degrees of it, the tip would be inside the object.
+    # The contact-normal term |m x n| is blind to that sign, so a fit can
+    # settle with the object on the far side of its contacts (a thumbless
+    # close on a can, `Sweep` seed 40). True: among the starts the fit
+    # tries (retries and hypotheses) the one with the fewest such contacts
+    # is kept, one that has any counts as poor (hypotheses follow), and a
+    # fit left with one is not converged and its status names them.
+    contact_side_check: bool = False
 
     def __post_init__(self):
         for name in _POSITIVE:
