@@ -119,10 +119,11 @@ class RectifierOptions:
     # touches; within 90 degrees of it, the tip would be inside the object.
     # The contact-normal term |m x n| is blind to that sign, so a fit can
     # settle with the object on the far side of its contacts (a thumbless
-    # close on a can, `Sweep` seed 40). True: among the starts the fit
-    # tries (retries and hypotheses) the one with the fewest such contacts
-    # is kept, one that has any counts as poor (hypotheses follow), and a
-    # fit left with one is not converged and its status names them.
+    # close on a can, `Sweep` seed 40). True: such a contact fails as one
+    # off the surface does (the retries and hypotheses follow), a start
+    # whose contacts are all on the surface on their tips' side beats any
+    # other, and a fit left with one is not converged and its status names
+    # them.
     contact_side_check: bool = False
 
     def __post_init__(self):
