@@ -201,6 +201,7 @@ results: setup
 	DRAKE_ALLOW_NETWORK=meshcat $(VENV)/bin/fusion-sim sweep --objects can --trials 10 --scenario_text '{arm_calibration: {enabled: true}, vision: {model: {views: 4}}}' --out $(RESULTS)/sweep_multi_view_first10
 	for s in 28 32; do DRAKE_ALLOW_NETWORK=meshcat $(VENV)/bin/fusion-sim sweep --objects can --trials 1 --first_seed $$s --scenario_text '{arm_calibration: {enabled: true}, vision: {model: {views: 4}}}' --out $(RESULTS)/sweep_multi_view_seed_$$s; done
 	DRAKE_ALLOW_NETWORK=meshcat $(VENV)/bin/fusion-sim sweep --objects can --trials 50 --scenario_text '{arm_calibration: {enabled: true}, rectifier: {normal_neighbours: 80}}' --out $(RESULTS)/sweep_normal_neighbours
+	DRAKE_ALLOW_NETWORK=meshcat $(VENV)/bin/fusion-sim sweep --objects can --trials 25 --first_seed 25 --scenario_text '{arm_calibration: {enabled: true}, rectifier: {normal_neighbours: 80, options: {contact_side_check: true}}}' --out $(RESULTS)/sweep_contact_side_check_seeds25
 	$(RUN) --scenario_text '{rectifier: {normal_neighbours: 80}}' --out $(RESULTS)/default_normal_neighbours
 	$(RUN) --scenario_name Probe --out $(RESULTS)/probe
 	$(RUN) --scenario_name Ideal --scenario_text '{controller: {probe_finger: middle}, simulation_duration: 25.0}' --out $(RESULTS)/ideal_probe

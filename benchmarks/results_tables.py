@@ -722,13 +722,12 @@ def main(argv=None) -> int:
                      "The fits' normals over 80 samples "
                      "(normal_neighbours 0 / 80)", "sweep_arm_calibrated")
     for name, setting in (("sweep_normal_neighbours", "off"),
-                          ("sweep_normal_neighbours_revolution_first25", "on")):
-        sweep_table(args.results, name, "The fits' normals over 80 samples, "
-                    f"the can's turn left to vision (revolution_turn_from_prior "
-                    f"{setting})", seeds_of="sweep_normal_neighbours_revolution_first25")
-    comparison_table(args.results, "sweep_normal_neighbours_revolution_first25",
-                     "The fits' normals over 80 samples, the can's turn left "
-                     "to vision (revolution_turn_from_prior off / on)",
+                          ("sweep_contact_side_check_seeds25", "on")):
+        sweep_table(args.results, name, "A fit on the tips' side "
+                    f"(contact_side_check {setting})",
+                    seeds_of="sweep_contact_side_check_seeds25")
+    comparison_table(args.results, "sweep_contact_side_check_seeds25",
+                     "A fit on the tips' side (contact_side_check off / on)",
                      "sweep_normal_neighbours")
     return 0
 
