@@ -528,10 +528,10 @@ def _retried(attempt, G_init, p_PC, R_init, t_init, index, options):
     M = len(p_PC)
 
     def failing(candidate):
-        return candidate["score"][0] < M or bool(candidate["wrong_side"])
+        return candidate["score"][0] < M or candidate["wrong_side"]
 
     def rank(candidate):  # larger is better
-        return (not failing(candidate), candidate["score"])
+        return (-len(candidate["wrong_side"]), candidate["score"])
 
     best = attempt(G_init, options.robust_loss, "")
     total_iterations = best["iterations"]
@@ -582,11 +582,11 @@ def _hypotheses(attempt, best, prior: PosePrior, X_PO_prior: RigidTransform,
                 or candidate["posterior"] > _chi2_bound(options.hypothesis_chi2_quantile, dof))
 
     def rank(candidate):  # smaller is better
-        # With the side check, a fit with every contact on the surface on
-        # its tip's side beats any without; else the posterior decides.
-        failing = options.contact_side_check and (
-            candidate["score"][0] < M or bool(candidate["wrong_side"]))
-        return (failing, candidate["posterior"])
+        # Fewer tips inside the object first: requiring every contact on the
+        # surface as well would overrule the posterior wherever one contact
+        # ends a little beyond robust_scale (17 of 64 recorded grasp fits
+        # changed, their median error up from 2.7 to 3.0 mm, against 4).
+        return (len(candidate["wrong_side"]), candidate["posterior"])
 
     rng = np.random.default_rng(options.hypothesis_seed)
     tried, iterations = 1, 0

@@ -120,10 +120,9 @@ class RectifierOptions:
     # The contact-normal term |m x n| is blind to that sign, so a fit can
     # settle with the object on the far side of its contacts (a thumbless
     # close on a can, `Sweep` seed 40). True: such a contact fails as one
-    # off the surface does (the retries and hypotheses follow), a start
-    # whose contacts are all on the surface on their tips' side beats any
-    # other, and a fit left with one is not converged and its status names
-    # them.
+    # off the surface does (the retries and hypotheses follow), the start
+    # with the fewest is kept (then by score, or posterior), and a fit left
+    # with one is not converged and its status names them.
     contact_side_check: bool = False
 
     def __post_init__(self):
