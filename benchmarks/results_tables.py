@@ -264,6 +264,18 @@ def comparison_table(results: Path, other: str, heading: str,
     print()
 
 
+def switch_tables(results: Path, plain: str, changed: str, heading: str,
+                  switch: str, settings: tuple[str, str]) -> None:
+    """A switch's sweep (``results/<changed>``) against the sweep it changes
+    (``results/<plain>``) on the seeds it ran: each one's row, then the
+    per-object comparison."""
+    for name, setting in zip((plain, changed), settings):
+        sweep_table(results, name, f"{heading} ({switch} {setting})",
+                    seeds_of=changed)
+    comparison_table(results, changed,
+                     f"{heading} ({switch} {settings[0]} / {settings[1]})", plain)
+
+
 def benchmark_table(results: Path, name: str, heading: str) -> None:
     """The table of ``benchmarks/<name>.py``, from the JSON it wrote as
     ``results/<name>.json``."""
@@ -713,22 +725,11 @@ def main(argv=None) -> int:
         sweep_table(args.results, name, "The arm calibrated against the camera "
                     f"(arm_calibration {setting})", seeds_of="sweep_arm_calibrated")
     arm_calibration_table(args.results)
-    for name, setting in (("sweep_arm_calibrated", "0"),
-                          ("sweep_normal_neighbours", "80")):
-        sweep_table(args.results, name, "The fits' normals over 80 samples "
-                    f"(normal_neighbours {setting})",
-                    seeds_of="sweep_normal_neighbours")
-    comparison_table(args.results, "sweep_normal_neighbours",
-                     "The fits' normals over 80 samples "
-                     "(normal_neighbours 0 / 80)", "sweep_arm_calibrated")
-    for name, setting in (("sweep_normal_neighbours", "off"),
-                          ("sweep_contact_side_check_seeds25", "on")):
-        sweep_table(args.results, name, "A fit on the tips' side "
-                    f"(contact_side_check {setting})",
-                    seeds_of="sweep_contact_side_check_seeds25")
-    comparison_table(args.results, "sweep_contact_side_check_seeds25",
-                     "A fit on the tips' side (contact_side_check off / on)",
-                     "sweep_normal_neighbours")
+    switch_tables(args.results, "sweep_arm_calibrated", "sweep_normal_neighbours",
+                  "The fits' normals over 80 samples", "normal_neighbours", ("0", "80"))
+    switch_tables(args.results, "sweep_normal_neighbours",
+                  "sweep_contact_side_check_seeds25", "A fit on the tips' side",
+                  "contact_side_check", ("off", "on"))
     return 0
 
 
