@@ -43,8 +43,9 @@ test: setup
 	DRAKE_ALLOW_NETWORK=meshcat $(PY) -m pytest -q -ra -n auto --maxprocesses 4 --dist worksteal
 
 # Every number and figure README.md quotes, from the JSON these write (about
-# twenty-eight hours on 2 cores: the four 50-trial can sweeps, one with the
-# arm calibrated, and the 25-trial sweeps over the objects, plain, with the
+# thirty hours on 2 cores: the five 50-trial can sweeps, one with the arm
+# calibrated and one with its fits' normals too, and the 25-trial sweeps
+# over the objects, plain, with the
 # probe, with one model error in the fit, with each sample's own, with the
 # model's normal error and with both, about one to two hours each).
 # README's tables say which of these made them.
